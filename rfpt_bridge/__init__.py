@@ -1,0 +1,1 @@
+"""rfpt_bridge."""
