@@ -1,2 +1,265 @@
-def main(args=None):
-    print("placeholder")
+"""Offline run of the paper's experiment: controller core + plant in one loop, no ROS.
+
+``rfpt-experiment`` runs the protocol of section 4 (40 s at 1 kHz, deformation from step 1500,
+multi-stepping from step 12500, indices over 25-40 s). The ROS closed loop (``rfpt-run``) uses the
+same core and plant classes and, in lockstep mode, produces the same indices.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from rfpt_controller.controller import RfptController
+from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
+from rfpt_controller.params import CONTROLLER_PARAMS
+from rfpt_controller.paramspec import ParamError, load_ros_params_yaml
+
+from .params import PLANT_PARAMS
+from .plant import GearMotorPlant
+
+#: Columns of the time series written by ``--out`` (units in the names).
+SERIES_COLUMNS = ('t_s', 'q_N_rad', 'q_meas_rad', 'q_true_rad', 'e_rad', 'qd_N_rad_s', 'qd_S_rad_s',
+                  'omega_true_rad_s', 'qdd_N_rad_s2', 'qdd_S_rad_s2', 'qdd_des_rad_s2', 'qdd_def',
+                  'command_pwm', 'applied_pwm', 'iterations')
+
+
+@dataclass
+class ExperimentConfig:
+    """Everything a run depends on (validated parameter dicts, duration, scoring window)."""
+
+    controller: dict = field(default_factory=CONTROLLER_PARAMS.defaults)
+    plant: dict = field(default_factory=PLANT_PARAMS.defaults)
+    seconds: float = 40.0
+    window: tuple | None = None
+
+    def scoring_window(self) -> tuple[float, float]:
+        """The explicit window, or the paper's default for the duration."""
+        return self.window if self.window is not None else default_window(self.seconds)
+
+
+def run_experiment(cfg: ExperimentConfig, keep_series: bool = True) -> dict:
+    """Run the closed loop offline for ``cfg.seconds`` and score it.
+
+    The loop is the one of DESIGN.md §4: at step k the controller receives the encoder position and
+    the PWM applied during the last interval, and its command is held by the plant for the next
+    interval.
+
+    Returns
+    -------
+    dict
+        ``e_max``, ``mu_e``, ``sigma_e`` [rad], ``window_s``, ``steps_run``, ``wall_s``, and the
+        time series (``series``: dict of arrays, see :data:`SERIES_COLUMNS`) when ``keep_series``.
+    """
+    ctrl = RfptController(cfg.controller)
+    plant = GearMotorPlant(cfg.plant)
+    dt = cfg.controller['dt_s']
+    if abs(cfg.plant['dt_s'] - dt) > 1e-15:
+        raise ParamError('dt_s', f"controller ({dt}) and plant ({cfg.plant['dt_s']}) periods differ")
+    n = int(round(cfg.seconds / dt))
+    if n < 1:
+        raise ParamError('seconds', f"run too short: {cfg.seconds} s")
+    t_arr = np.arange(n) * dt
+    e_arr = np.empty(n)
+    cols = {c: np.empty(n) for c in SERIES_COLUMNS} if keep_series else None
+    step_ctrl, step_plant = ctrl.step, plant.step
+    measure = plant.measured_position_rad
+    est = ctrl.estimator
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * dt
+        q_meas = measure()
+        applied = plant.applied_pwm
+        q_true, w_true = plant.q_rad, plant.omega_rad_s
+        pwm = step_ctrl(t, q_meas, applied)
+        step_plant(pwm)
+        e_arr[k] = ctrl.q_n - q_meas
+        if cols is not None:
+            row = (t, ctrl.q_n, q_meas, q_true, ctrl.q_n - q_meas, ctrl.qd_n, est.qd_rad_s, w_true,
+                   ctrl.qdd_n, est.qdd_rad_s2, ctrl.qdd_des, ctrl.d_prev, pwm, applied, ctrl.iterations)
+            for c, v in zip(SERIES_COLUMNS, row):
+                cols[c][k] = v
+    wall = time.perf_counter() - t0
+    window = cfg.scoring_window()
+    out = tracking_indices(t_arr, e_arr, window)
+    out.update({'window_s': list(window), 'steps_run': n, 'wall_s': wall,
+                'realtime_factor': cfg.seconds / wall if wall > 0 else math.inf,
+                'steps': cfg.controller['steps'], 'spring': cfg.plant['spring_enabled'],
+                'rls_guard_resets': ctrl.rls.guard_resets})
+    if cols is not None:
+        out['series'] = cols
+    return out
+
+
+# ---------------------------------------------------------------------------- command line
+def add_experiment_arguments(ap: argparse.ArgumentParser) -> None:
+    """Options shared by ``rfpt-experiment`` and ``rfpt-run``."""
+    ap.add_argument('--steps', type=int, metavar='S', help='iterations per control cycle s (default 3)')
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument('--spring', dest='spring', action='store_true', default=None, help='spring attached')
+    g.add_argument('--no-spring', dest='spring', action='store_false', help='no spring (default)')
+    ap.add_argument('--seconds', type=float, default=40.0, metavar='T', help='run length (default 40)')
+    ap.add_argument('--window', metavar='T0:T1',
+                    help='scoring window in s (default 25:40; shorter runs: their last 15/40)')
+    ap.add_argument('--params-file', metavar='FILE', action='append', default=[],
+                    help="ROS 2 parameter YAML ('controller' and 'sim' sections); repeatable")
+    ap.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
+                    help='any controller or plant parameter; repeatable (see docs/PARAMETERS.md)')
+    ap.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def config_from_args(ns: argparse.Namespace) -> ExperimentConfig:
+    """Build a validated :class:`ExperimentConfig` from parsed options.
+
+    Precedence: defaults < ``--params-file`` (in order) < ``--set`` < ``--steps``/``--spring``.
+
+    Raises
+    ------
+    ParamError
+        Unknown parameter or bad value (the message names it and its valid range).
+    """
+    ctrl_over: dict = {}
+    plant_over: dict = {}
+    for path in ns.params_file:
+        values = load_ros_params_yaml(path, ['controller', 'sim', 'rfpt_controller', 'rfpt_sim'])
+        _route(values, ctrl_over, plant_over, source=path, ignore_unknown=True)
+    sets = {}
+    for item in ns.set:
+        if '=' not in item:
+            raise ParamError(item, 'expected NAME=VALUE')
+        name, value = item.split('=', 1)
+        sets[name.strip()] = value
+    _route(sets, ctrl_over, plant_over, source='--set', ignore_unknown=False)
+    if ns.steps is not None:
+        ctrl_over['steps'] = ns.steps
+    if ns.spring is not None:
+        plant_over['spring_enabled'] = ns.spring
+    if not (math.isfinite(ns.seconds) and ns.seconds > 0.0):
+        raise ParamError('seconds', f"must be > 0, got {ns.seconds}")
+    window = None
+    if ns.window:
+        try:
+            window = parse_window(ns.window)
+        except ValueError as exc:
+            raise ParamError('window', str(exc)) from None
+        if window[1] > ns.seconds + 1e-9:
+            raise ParamError('window', f"ends at {window[1]} s, after the run ({ns.seconds} s)")
+    return ExperimentConfig(controller=CONTROLLER_PARAMS.validate(ctrl_over),
+                            plant=PLANT_PARAMS.validate(plant_over), seconds=ns.seconds, window=window)
+
+
+def _route(values: Mapping[str, Any], ctrl: dict, plant: dict, source: str, ignore_unknown: bool) -> None:
+    for name, value in values.items():
+        known = False
+        if name in CONTROLLER_PARAMS:
+            ctrl[name] = CONTROLLER_PARAMS[name].coerce(value)
+            known = True
+        if name in PLANT_PARAMS:
+            plant[name] = PLANT_PARAMS[name].coerce(value)
+            known = True
+        if not known and not ignore_unknown:
+            raise ParamError(name, f"unknown parameter ({source}); see docs/PARAMETERS.md")
+
+
+def result_json(res: Mapping[str, Any]) -> dict:
+    """The JSON-able part of a result (no time series)."""
+    return {k: v for k, v in res.items() if k != 'series'}
+
+
+def write_series(path: str, series: Mapping[str, np.ndarray]) -> None:
+    """Write the time series as ``.npz`` or ``.csv`` (by extension)."""
+    if path.endswith('.npz'):
+        np.savez_compressed(path, **series)
+        return
+    cols = list(series)
+    data = np.column_stack([series[c] for c in cols])
+    np.savetxt(path, data, delimiter=',', header=','.join(cols), comments='', fmt='%.9g')
+
+
+def _table_job(args: tuple) -> dict:
+    cfg, spring, steps = args
+    c = ExperimentConfig(controller=dict(cfg.controller, steps=steps),
+                         plant=dict(cfg.plant, spring_enabled=spring), seconds=cfg.seconds, window=cfg.window)
+    return result_json(run_experiment(c, keep_series=False))
+
+
+def run_table(cfg: ExperimentConfig, processes: int | None = None) -> list[dict]:
+    """The four configurations s ∈ {1, 3} × spring off/on, in parallel processes."""
+    jobs = [(cfg, spring, steps) for spring in (False, True) for steps in (1, 3)]
+    procs = processes or min(len(jobs), os.cpu_count() or 1)
+    if procs <= 1:
+        return [_table_job(j) for j in jobs]
+    import multiprocessing as mp
+
+    with mp.get_context('fork').Pool(procs) as pool:
+        return pool.map(_table_job, jobs)
+
+
+def format_table(rows: list[dict]) -> str:
+    """Table-1-style text: simulated indices beside the paper's (mean [min-max] of five runs)."""
+    head = (f"{'spring':<8}{'s':>3}  {'e_max':>9} {'mu_e':>9} {'sigma_e':>9}   "
+            f"{'paper e_max (mean [min-max])':<32}{'paper mu_e':>11}{'paper sigma_e':>14}")
+    lines = ['Table 1 (rad), indices over the scoring window; simulation vs. the paper\'s hardware runs',
+             head, '-' * len(head)]
+    for r in rows:
+        p = paper_summary(r['spring'], r['steps'])
+        paper = (f"{p['e_max']['mean']:.5f} [{p['e_max']['min']:.5f}-{p['e_max']['max']:.5f}]"
+                 if p else '-')
+        pm = f"{p['mu_e']['mean']:.5f}" if p else '-'
+        ps = f"{p['sigma_e']['mean']:.5f}" if p else '-'
+        lines.append(f"{'on' if r['spring'] else 'off':<8}{r['steps']:>3}  {r['e_max']:>9.5f} "
+                     f"{r['mu_e']:>9.5f} {r['sigma_e']:>9.5f}   {paper:<32}{pm:>11}{ps:>14}")
+    by = {(r['spring'], r['steps']): r for r in rows}
+    for spring in (False, True):
+        if (spring, 1) in by and (spring, 3) in by:
+            ratio = by[(spring, 3)]['e_max'] / by[(spring, 1)]['e_max']
+            lines.append(f"e_max(s=3)/e_max(s=1), spring {'on' if spring else 'off'}: {ratio:.3f}")
+    return '\n'.join(lines)
+
+
+def main(args=None) -> int:
+    """Entry point of ``rfpt-experiment``."""
+    ap = argparse.ArgumentParser(prog='rfpt-experiment', description=__doc__.splitlines()[0])
+    add_experiment_arguments(ap)
+    ap.add_argument('--out', metavar='FILE', help='write the time series (.csv or .npz)')
+    ap.add_argument('--table', action='store_true',
+                    help='run s in {1,3} x spring off/on and print a Table-1-style table')
+    ns = ap.parse_args(args)
+    try:
+        cfg = config_from_args(ns)
+    except ParamError as exc:
+        print(f"rfpt-experiment: error: {exc}", file=sys.stderr)
+        return 2
+    if ns.table:
+        rows = run_table(cfg)
+        if ns.json:
+            print(json.dumps({'rows': rows}))
+        else:
+            print(format_table(rows))
+        return 0
+    res = run_experiment(cfg, keep_series=bool(ns.out))
+    if ns.out:
+        try:
+            write_series(ns.out, res['series'])
+        except OSError as exc:
+            print(f"rfpt-experiment: error: cannot write {ns.out}: {exc.strerror}", file=sys.stderr)
+            return 2
+    if ns.json:
+        print(json.dumps(result_json(res)))
+    else:
+        w = res['window_s']
+        print(f"s={res['steps']} spring={'on' if res['spring'] else 'off'} window {w[0]:g}-{w[1]:g} s: "
+              f"e_max={res['e_max']:.5f} rad  mu_e={res['mu_e']:.5f} rad  sigma_e={res['sigma_e']:.5f} rad"
+              f"  ({res['steps_run']} steps in {res['wall_s']:.2f} s, {res['realtime_factor']:.0f}x real time)")
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,258 @@
+"""RFPT controller with RLS-identified Hammerstein model and virtual response forecast (DESIGN §2).
+
+Plain Python + numpy: the ROS node, the offline runner, replay and the benchmarks all call
+:class:`RfptController.step` with floats.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from .deformation import deform
+from .estimator import BackwardDifferenceEstimator, tustin_lowpass_coefficients
+from .hammerstein import HammersteinRegressor, RecursiveLeastSquares
+from .kinematic import KinematicBlock
+from .params import CONTROLLER_PARAMS
+from .trajectory import CosineTrajectory
+
+#: Status codes of :attr:`RfptController.status`.
+STATUS_OK = 'ok'
+STATUS_BAD_MEASUREMENT = 'bad_measurement'
+STATUS_DISABLED = 'disabled'
+
+MAX_STEPS = CONTROLLER_PARAMS['steps'].max
+
+
+class RfptController:
+    """Multi-step RFPT controller, one :meth:`step` per measurement.
+
+    At control step k (DESIGN.md §2), with encoder position :math:`q_k`, filtered response
+    :math:`y_k = \\ddot q^S_k` and the command :math:`Q_{k-1}` applied during the last interval:
+
+    1. RLS update with :math:`(\\psi_k, y_k)` (eqs 25-26, corrected);
+    2. :math:`\\ddot q^{Des}_k` from eq 4 (corrected);
+    3. :math:`D_1 = G(\\ddot q^{Des}_k, D_{prev}, y_k)` (eq 9, corrected);
+    4. virtual iterations j = 2..s: :math:`\\hat y = \\psi_{k+1}(A_m D_{j-1} + B_m)^T\\hat\\Theta`,
+       :math:`D_j = G(\\ddot q^{Des}_k, D_{j-1}, \\hat y)` (the paper's missing eqs 27-28, as
+       reconstructed in DESIGN.md §2);
+    5. :math:`Q_k = \\mathrm{sat}(A_m D_s + B_m)` (eq 35); :math:`D_{prev}` is the value consistent
+       with the saturated command (anti-windup).
+
+    Before ``deformation_start_step`` the command is the undeformed :math:`A_m\\ddot q^{Des} + B_m`
+    and before ``multistep_start_step`` one iteration is made (the paper's schedule).
+
+    Parameters
+    ----------
+    params : mapping, optional
+        Controller parameters (see :data:`rfpt_controller.params.CONTROLLER_PARAMS`); missing
+        names take their defaults. Validated.
+    """
+
+    def __init__(self, params: Mapping[str, Any] | None = None):
+        self.params = CONTROLLER_PARAMS.validate(params or {})
+        p = self.params
+        self.dt_s = p['dt_s']
+        self.regressor = HammersteinRegressor(p['hammerstein_n'], p['hammerstein_na'], p['hammerstein_nb'])
+        self.rls = RecursiveLeastSquares(self.regressor.size, p['rls_p0'], p['rls_forgetting'],
+                                         p['rls_trace_max'])
+        a, b = tustin_lowpass_coefficients(p['filter_cutoff_hz'], self.dt_s)
+        self.estimator = BackwardDifferenceEstimator(self.dt_s, a, b)
+        self.kinematic = KinematicBlock(p['lambda_per_s'], self.dt_s)
+        self.deformed = np.zeros(MAX_STEPS)     # D_1 .. D_s of the last step
+        self.forecasts = np.zeros(MAX_STEPS)    # ŷ used for D_2 .. D_s (index j-1)
+        self._apply_tunables(p)
+        self.enabled = True
+        self.reset()
+
+    # ------------------------------------------------------------------ configuration
+    def _apply_tunables(self, p: Mapping[str, Any]) -> None:
+        self.kinematic.set_lambda(p['lambda_per_s'])
+        self.rls.configure(p['rls_p0'], p['rls_forgetting'], p['rls_trace_max'])
+        a, b = tustin_lowpass_coefficients(p['filter_cutoff_hz'], self.dt_s)
+        self.estimator.a, self.estimator.b = a, b
+        self.trajectory = CosineTrajectory(p['trajectory_amplitude_rad'], p['trajectory_frequency_hz'])
+        self._k_c, self._b_c, self._a_c = p['k_c'], p['b_c'], p['a_c']
+        self._a_m, self._b_m = p['a_m'], p['b_m']
+        self._steps = p['steps']
+        self._steffensen = p['multistep_method'] == 'steffensen'
+        self._deform_from = p['deformation_start_step']
+        self._multi_from = p['multistep_start_step']
+        self._pwm_limit = p['pwm_limit']
+        self._q_max = p['max_abs_position_rad']
+        self._qdd_max = p['max_abs_acceleration_rad_s2']
+
+    def set_params(self, changes: Mapping[str, Any]) -> dict:
+        """Validate and apply a runtime retune (call between steps).
+
+        Raises
+        ------
+        rfpt_controller.paramspec.ParamError
+            A bad value, or a change of a read-only parameter; nothing is changed.
+        """
+        from .paramspec import ParamError
+
+        for name, value in changes.items():
+            if name in CONTROLLER_PARAMS and CONTROLLER_PARAMS[name].read_only \
+                    and CONTROLLER_PARAMS[name].coerce(value) != self.params[name]:
+                raise ParamError(name, 'read-only (structural); set it at start-up')
+        new = CONTROLLER_PARAMS.validate(changes, base=self.params)
+        self._apply_tunables(new)
+        self.params = new
+        return new
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q0_rad: float | None = None) -> None:
+        """Reset integrator, deformation, estimator and RLS; the next step is step 0.
+
+        Parameters
+        ----------
+        q0_rad : float, optional
+            Position to initialise the estimator history with; by default the first measurement.
+        """
+        self.k = 0
+        self.kinematic.reset()
+        self.rls.reset()
+        self.regressor.reset()
+        self._q0 = q0_rad
+        self._started = False
+        self.d_prev = 0.0
+        self.y_prev = 0.0
+        self.status = STATUS_OK
+        self.bad_samples = 0
+        self.deformed[:] = 0.0
+        self.forecasts[:] = 0.0
+        self.q_n = self.qd_n = self.qdd_n = 0.0
+        self.e_rad = self.e_dot_rad_s = 0.0
+        self.qdd_des = 0.0
+        self.command_pwm = 0.0
+        self.iterations = 0
+
+    def step(self, t_s: float, q_rad: float, applied_pwm: float) -> float:
+        """One control cycle; returns the PWM command for the next interval.
+
+        Parameters
+        ----------
+        t_s : float
+            Time of the measurement since the start of the run [s] (trajectory time).
+        q_rad : float
+            Measured output-shaft position [rad].
+        applied_pwm : float
+            PWM actually applied during the interval that just ended (regressed on by the RLS).
+
+        Returns
+        -------
+        float
+            PWM command in [-pwm_limit, pwm_limit]. 0.0 (and :attr:`status` =
+            ``'bad_measurement'``) when an input is non-finite or out of range; controller state is
+            then left untouched, so it resumes when data is sane again.
+        """
+        if not (math.isfinite(q_rad) and math.isfinite(applied_pwm) and math.isfinite(t_s)
+                and abs(q_rad) <= self._q_max and abs(applied_pwm) <= 1e4):
+            return self._reject()
+        if not self._started:
+            self.estimator.reset(q_rad if self._q0 is None else self._q0)
+            self._started = True
+        est = self.estimator
+        qd_s, qdd_s = est.update(q_rad)
+        if not abs(qdd_s) <= self._qdd_max:
+            return self._reject()
+        if not self.enabled:
+            self.status = STATUS_DISABLED
+            self.k += 1
+            self.command_pwm = 0.0
+            return 0.0
+        k = self.k
+        reg, rls = self.regressor, self.rls
+        # 1. RLS update with (ψ_k, y_k): ψ_k holds y_{k-1}.. and the applied Q_{k-1}..
+        reg.set_input(applied_pwm)
+        if reg.full:
+            rls.update(reg.psi, qdd_s)
+        reg.advance(qdd_s)
+        # 2. kinematic block, eq 4
+        q_n, qd_n, qdd_n = self.trajectory.sample(t_s)
+        e = q_n - q_rad
+        e_dot = qd_n - qd_s
+        qdd_des = self.kinematic.update(e, e_dot, qdd_n)
+        a_m, b_m, lim = self._a_m, self._b_m, self._pwm_limit
+        d = self.deformed
+        if k < self._deform_from:
+            # no deformation yet: q̈^Def = q̈^Des
+            iters = 0
+            d_out = qdd_des
+        else:
+            k_c, b_c, a_c = self._k_c, self._b_c, self._a_c
+            # 3. first (real) iteration, eq 9 with the measured response
+            d_out = deform(qdd_des, self.d_prev, qdd_s, k_c, b_c, a_c)
+            d[0] = d_out
+            iters = self._steps if k >= self._multi_from else 1
+            if iters > 1:
+                # 4. virtual iterations on the forecast response of the identified model
+                theta = rls.theta
+                base = reg.forecast_base(theta)
+                for j in range(1, iters):
+                    q_try = a_m * d_out + b_m
+                    q_try = lim if q_try > lim else (-lim if q_try < -lim else q_try)
+                    y_hat = reg.forecast(base, theta, q_try)
+                    self.forecasts[j] = y_hat
+                    d_out = deform(qdd_des, d_out, y_hat, k_c, b_c, a_c)
+                    d[j] = d_out
+                if self._steffensen and iters >= 3:
+                    d_out = _aitken(d[iters - 3], d[iters - 2], d[iters - 1])
+        # 5. eq 35 and saturation; D_prev consistent with what is applied (anti-windup)
+        q_cmd = a_m * d_out + b_m
+        q_cmd = lim if q_cmd > lim else (-lim if q_cmd < -lim else q_cmd)
+        self.d_prev = (q_cmd - b_m) / a_m
+        self.iterations = iters
+        self.q_n, self.qd_n, self.qdd_n = q_n, qd_n, qdd_n
+        self.e_rad, self.e_dot_rad_s, self.qdd_des = e, e_dot, qdd_des
+        self.command_pwm = q_cmd
+        self.status = STATUS_OK
+        self.k = k + 1
+        return q_cmd
+
+    def _reject(self) -> float:
+        self.status = STATUS_BAD_MEASUREMENT
+        self.bad_samples += 1
+        self.command_pwm = 0.0
+        return 0.0
+
+    # ------------------------------------------------------------------ introspection
+    def internal_labels(self) -> list[str]:
+        """Labels of :meth:`internal_values`, in order (units in the names)."""
+        s = MAX_STEPS if self._steps < 3 else self._steps
+        labels = ['e_rad', 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', 'qd_S_rad_s', 'qdd_S_rad_s2',
+                  'qd_R_rad_s', 'qdd_R_rad_s2', 'command_pwm', 'iterations', 'trace_P', 'rls_error_rad_s2']
+        labels += [f'D_{j + 1}' for j in range(s)]
+        labels += [f'y_hat_{j + 1}_rad_s2' for j in range(1, s)]
+        labels += [f'theta_{i}' for i in range(self.regressor.size)]
+        return labels
+
+    def internal_values(self) -> list[float]:
+        """Current internals (e, e_int, q̈^Des, q̇^S, q̈^S, each D_j, forecasts, trace P, Θ)."""
+        s = MAX_STEPS if self._steps < 3 else self._steps
+        est = self.estimator
+        vals = [self.e_rad, self.kinematic.e_int_rad_s, self.e_dot_rad_s, self.qdd_des, est.qd_rad_s,
+                est.qdd_rad_s2, est.qd_raw_rad_s, est.qdd_raw_rad_s2, self.command_pwm,
+                float(self.iterations), self.rls.trace_p, getattr(self.rls, 'last_error', 0.0)]
+        vals += self.deformed[:s].tolist()
+        vals += self.forecasts[1:s].tolist()
+        vals += self.rls.theta.tolist()
+        return vals
+
+
+def _aitken(x0: float, x1: float, x2: float) -> float:
+    """Aitken Δ² (Steffensen) acceleration of three iterates; falls back to ``x2`` when degenerate.
+
+    .. math:: x^* = x_0 - \\frac{(x_1 - x_0)^2}{x_2 - 2x_1 + x_0}
+    """
+    den = x2 - 2.0 * x1 + x0
+    if abs(den) < 1e-12 * (1.0 + abs(x0) + abs(x1) + abs(x2)):
+        return x2
+    acc = x0 - (x1 - x0) ** 2 / den
+    # accept only extrapolations in the direction of travel, at most 4 steps further
+    span = x2 - x0
+    if span == 0.0 or not (0.0 <= (acc - x0) / span <= 4.0):
+        return x2
+    return acc

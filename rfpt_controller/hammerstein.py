@@ -1,0 +1,192 @@
+"""Hammerstein model in regression form (eqs 14-18) and its recursive least squares fit (eqs 19-26)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def n_hammerstein_params(n: int, na: int, nb: int) -> int:
+    """Length of Θ in eq 18: ``na`` AR terms plus ``n`` powers of ``nb + 1`` inputs."""
+    return na + n * (nb + 1)
+
+
+class HammersteinRegressor:
+    """Observation vector ψ of eq 18, kept in place and shifted once per step.
+
+    With causal indexing (DESIGN.md §2) the regressor that explains the response :math:`y_k` is
+
+    .. math:: \\psi_k = [y_{k-1} \\dots y_{k-n_a},\\; Q_{k-1} \\dots Q_{k-1-n_b},\\;
+              Q^2_{k-1} \\dots Q^2_{k-1-n_b},\\; \\dots,\\; Q^n_{k-1} \\dots Q^n_{k-1-n_b}]
+
+    and Θ = [−α_1 … −α_{n_a}, β_0 … β_{n_b}, κ_{02} … κ_{n_b 2}, …, κ_{0n} … κ_{n_b n}],
+    κ_{jk} = β_j γ_k (eqs 14-17). **Erratum (eq 18):** the paper lists β_0 … β_{n_a}; the input
+    block has n_b + 1 terms, β_0 … β_{n_b}.
+
+    Usage per step: :meth:`set_input` with the command applied during the last interval completes
+    ψ_k; after the RLS update :meth:`advance` with the new response shifts to ψ_{k+1} with the newest
+    input slot empty, so :meth:`forecast` can try candidate commands in it.
+
+    Parameters
+    ----------
+    n, na, nb : int
+        Polynomial order of the static nonlinearity (eq 14) and ARX orders (eq 15).
+    """
+
+    def __init__(self, n: int = 2, na: int = 3, nb: int = 3):
+        if n < 1 or na < 0 or nb < 0:
+            raise ValueError(f"need n >= 1, na >= 0, nb >= 0; got n={n}, na={na}, nb={nb}")
+        self.n, self.na, self.nb = int(n), int(na), int(nb)
+        self.size = n_hammerstein_params(n, na, nb)
+        # index of the newest input slot Q^p_{k-1} of each power p = 1..n
+        self.input_slots = tuple(na + p * (nb + 1) for p in range(n))
+        self.psi = np.zeros(self.size)
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty history (zeros) and zero count of pushed samples."""
+        self.psi[:] = 0.0
+        self.samples = 0
+
+    @property
+    def full(self) -> bool:
+        """True once every slot holds a measured value (before that, the RLS is not updated)."""
+        return self.samples > max(self.na, self.nb + 1)
+
+    def set_input(self, q_applied: float) -> None:
+        """Fill the newest input slots with Q, Q², …, Qⁿ of the command applied last interval."""
+        psi = self.psi
+        qp = 1.0
+        for slot in self.input_slots:
+            qp *= q_applied
+            psi[slot] = qp
+        self.samples += 1
+
+    def advance(self, y: float) -> None:
+        """Shift to the next step: ``y`` becomes the newest AR entry, newest input slots zeroed."""
+        psi = self.psi
+        # one shift of the whole vector; the element that crosses a block boundary lands in the
+        # first slot of the next block, which is overwritten right below
+        psi[1:] = psi[:-1]
+        if self.na > 0:
+            psi[0] = y
+        for slot in self.input_slots:
+            psi[slot] = 0.0
+
+    def forecast_base(self, theta: np.ndarray) -> float:
+        """Part of the forecast ψ_{k+1}(Q)ᵀΘ not depending on the candidate Q (call after advance)."""
+        return float(self.psi @ theta)
+
+    def forecast(self, base: float, theta: np.ndarray, q: float) -> float:
+        """Forecast response to candidate command ``q``: ``base + Σ_p Θ[slot_p]·q^p`` (eq 19)."""
+        out = base
+        qp = 1.0
+        for slot in self.input_slots:
+            qp *= q
+            out += theta[slot] * qp
+        return out
+
+
+class RecursiveLeastSquares:
+    """RLS estimate of Θ in :math:`y = \\psi^T\\Theta` (eqs 19-26), corrected, with forgetting.
+
+    .. math::
+        g = \\frac{P\\psi}{\\lambda + \\psi^T P \\psi},\\qquad
+        \\Theta \\leftarrow \\Theta + g\\,(y - \\psi^T\\Theta),\\qquad
+        P \\leftarrow \\frac{P - g\\,\\psi^T P}{\\lambda}
+
+    **Erratum (eq 26):** the paper's denominator :math:`1 - \\psi^T P\\psi` is a sign error — it can
+    reach zero and blow P up; Sherman–Morrison on eq 23 gives :math:`1 + \\psi^T P \\psi`
+    (:math:`\\lambda + \\psi^T P\\psi` with forgetting factor λ; the paper is λ = 1).
+
+    A covariance guard resets P to :math:`p_0 I` (Θ kept) when trace(P) exceeds ``trace_max``
+    or turns non-finite, which forgetting without excitation would otherwise cause.
+
+    Parameters
+    ----------
+    size : int
+        Number of parameters.
+    p0 : float
+        Initial covariance scale, P(0) = p0·I (paper: 100).
+    forgetting : float
+        λ in (0, 1].
+    trace_max : float
+        Covariance guard threshold.
+    """
+
+    def __init__(self, size: int, p0: float = 100.0, forgetting: float = 1.0, trace_max: float = 1e9):
+        if size < 1:
+            raise ValueError(f"size must be >= 1, got {size}")
+        self.size = int(size)
+        self.theta = np.zeros(self.size)
+        self.P = np.zeros((self.size, self.size))
+        self._p_psi = np.zeros(self.size)
+        self._gain = np.zeros(self.size)
+        self._outer = np.zeros((self.size, self.size))
+        self._diag = np.arange(self.size) * (self.size + 1)
+        self.configure(p0, forgetting, trace_max)
+        self.reset()
+
+    def configure(self, p0: float, forgetting: float, trace_max: float) -> None:
+        """Set p0, λ and the trace guard (validated; applies from the next update)."""
+        if not p0 > 0.0:
+            raise ValueError(f"p0 must be > 0, got {p0}")
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting}")
+        if not trace_max > 0.0:
+            raise ValueError(f"trace_max must be > 0, got {trace_max}")
+        self.p0 = float(p0)
+        self.forgetting = float(forgetting)
+        self.trace_max = float(trace_max)
+
+    def reset(self) -> None:
+        """Θ = 0, P = p0·I (paper section 4)."""
+        self.theta[:] = 0.0
+        self.reset_covariance()
+        self.updates = 0
+
+    def reset_covariance(self) -> None:
+        """P = p0·I, Θ kept (covariance guard)."""
+        self.P[:] = 0.0
+        self.P.flat[self._diag] = self.p0
+        self.trace_p = self.p0 * self.size
+        self.guard_resets = getattr(self, 'guard_resets', 0)
+
+    def update(self, psi: np.ndarray, y: float) -> np.ndarray:
+        """One RLS step with regressor ``psi`` and measured response ``y``; returns Θ.
+
+        Returns the prediction error before the update in :attr:`last_error`.
+        """
+        P, p_psi, g = self.P, self._p_psi, self._gain
+        lam = self.forgetting
+        np.dot(P, psi, out=p_psi)
+        # eq 26 (corrected): g = P ψ / (λ + ψᵀ P ψ)
+        np.divide(p_psi, lam + float(psi @ p_psi), out=g)
+        # eq 19/25: prediction error ε = y - ψᵀ Θ
+        err = y - float(psi @ self.theta)
+        # eq 25: Θ ← Θ + g ε
+        self.theta += err * g
+        # eq 26 (corrected): P ← (P - g ψᵀ P) / λ   (P symmetric, so ψᵀP = (Pψ)ᵀ)
+        np.outer(g, p_psi, out=self._outer)
+        P -= self._outer
+        trace = self.trace_p - float(g @ p_psi)
+        if lam != 1.0:
+            P /= lam
+            trace /= lam
+        self.trace_p = trace
+        self.last_error = err
+        self.updates += 1
+        if not (trace <= self.trace_max):  # also catches NaN
+            self.guard_resets += 1
+            self.reset_covariance()
+        return self.theta
+
+
+def batch_least_squares(psi_rows: np.ndarray, y: np.ndarray, p0: float | None = None) -> np.ndarray:
+    """Batch least squares Θ = (ΨᵀΨ)⁻¹ΨᵀY (eq 21), optionally with the RLS prior P(0) = p0·I.
+
+    With ``p0`` given this is exactly what RLS with Θ(0) = 0 and λ = 1 converges to:
+    Θ = (ΨᵀΨ + I/p0)⁻¹ΨᵀY.
+    """
+    a = psi_rows.T @ psi_rows
+    if p0 is not None:
+        a = a + np.eye(a.shape[0]) / p0
+    return np.linalg.solve(a, psi_rows.T @ y)

@@ -1,0 +1,71 @@
+"""Controller parameters: the paper's values (section 4) as defaults, one declaration each."""
+from __future__ import annotations
+
+import math
+
+from .paramspec import ParamSpec, ParamTable
+
+P = ParamSpec
+
+
+def _check_schedule(v: dict) -> str | None:
+    if v['multistep_start_step'] < v['deformation_start_step']:
+        return ("multistep_start_step: must be >= deformation_start_step "
+                f"({v['deformation_start_step']}), got {v['multistep_start_step']}")
+    return None
+
+
+def _check_nyquist(v: dict) -> str | None:
+    if v['filter_cutoff_hz'] >= 0.5 / v['dt_s']:
+        return f"filter_cutoff_hz: must be below Nyquist ({0.5 / v['dt_s']} Hz)"
+    return None
+
+
+CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
+    P('dt_s', float, 1e-3, 's', 'Control period; the loop is paced by the joint states',
+      min=1e-5, max=0.1, read_only=True),
+    P('lambda_per_s', float, 15.0, '1/s', 'Kinematic block pole Λ of eq 3-4 (K_p=3Λ², K_i=Λ³, K_d=3Λ)',
+      min=0.0, max=200.0, exclusive_min=True),
+    P('k_c', float, 1e6, 'rad/s^2', 'Deformation parameter K_c of eq 9', min=1.0, max=1e9),
+    P('b_c', float, -1.0, '', 'Deformation parameter B_c of eq 9 (-1 for an increasing response)',
+      choices=(-1.0, 1.0)),
+    P('a_c', float, 0.5 / 1e6, 's^2/rad', 'Deformation parameter A_c of eq 9 (paper: 0.5/K_c)',
+      min=0.0, max=1.0, exclusive_min=True),
+    P('a_m', float, 1.0, 'PWM per rad/s^2', 'Approximate inverse model slope A_m of eq 35',
+      min=0.0, max=1e4, exclusive_min=True),
+    P('b_m', float, 0.0, 'PWM', 'Approximate inverse model offset B_m of eq 35', min=-255.0, max=255.0),
+    P('steps', int, 3, '', 'Fixed-point iterations per control cycle s (1 real + s-1 virtual)',
+      min=1, max=10),
+    P('multistep_method', str, 'forecast', '',
+      "Virtual iterations: 'forecast' (RLS virtual response, DESIGN §2) or 'steffensen' "
+      "(Aitken-accelerated forecast iteration)", choices=('forecast', 'steffensen')),
+    P('deformation_start_step', int, 1500, 'steps',
+      'Control step from which the deformation G is applied (before: q̈^Def = q̈^Des)', min=0),
+    P('multistep_start_step', int, 12500, 'steps', 'Control step from which `steps` iterations are made '
+      '(before: one)', min=0),
+    P('hammerstein_n', int, 2, '', 'Polynomial order n of the static nonlinearity (eq 14)',
+      min=1, max=4, read_only=True),
+    P('hammerstein_na', int, 3, '', 'Autoregressive order n_a of the ARX part (eq 15)',
+      min=0, max=8, read_only=True),
+    P('hammerstein_nb', int, 3, '', 'Input order n_b of the ARX part (eq 15)', min=0, max=8,
+      read_only=True),
+    P('rls_p0', float, 100.0, '', 'Initial covariance P(0) = p0·I of the RLS (eq 26)',
+      min=0.0, max=1e12, exclusive_min=True),
+    P('rls_forgetting', float, 1.0, '', 'RLS forgetting factor λ (1 = the paper, no forgetting)',
+      min=0.9, max=1.0),
+    P('rls_trace_max', float, 1e9, '', 'Covariance guard: P is reset to p0·I when trace(P) exceeds this',
+      min=1.0, max=1e15),
+    P('filter_cutoff_hz', float, 15.0, 'Hz', 'Cut-off of the Tustin low-pass filters of eqs 32-33 '
+      '(15 Hz at 1 ms gives the paper\'s a=0.04500317, b=0.90999367)', min=0.0, max=5000.0,
+      exclusive_min=True),
+    P('pwm_limit', float, 255.0, 'PWM', 'Command saturation ±pwm_limit (anti-windup on the deformation)',
+      min=0.0, max=255.0, exclusive_min=True),
+    P('trajectory_amplitude_rad', float, 4.0 * math.pi, 'rad', 'Nominal trajectory amplitude A_t (eq 34)',
+      min=0.0, max=1000.0),
+    P('trajectory_frequency_hz', float, 0.1, 'Hz', 'Nominal trajectory frequency ω_t/2π (eq 34)',
+      min=0.0, max=10.0),
+    P('max_abs_position_rad', float, 1000.0, 'rad', 'A measured |q| above this is treated as corrupt '
+      '(command 0)', min=0.0, max=1e9, exclusive_min=True),
+    P('max_abs_acceleration_rad_s2', float, 1e5, 'rad/s^2', 'A filtered |q̈| above this is treated as '
+      'corrupt (command 0, controller state kept)', min=0.0, max=1e12, exclusive_min=True),
+], checks=(_check_schedule, _check_nyquist))

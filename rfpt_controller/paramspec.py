@@ -1,0 +1,283 @@
+"""One declaration per parameter: type, default, unit, range, description.
+
+The same :class:`ParamSpec` table drives the ROS parameter descriptors of the nodes, the YAML files
+in ``config/``, the ``--set NAME=VALUE`` option of the command-line tools, and the parameter tables
+in the docs (house rule 2). This module is plain Python (no rclpy).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+
+class ParamError(ValueError):
+    """A parameter value was rejected; the message names the parameter and the valid range."""
+
+    def __init__(self, name: str, reason: str):
+        super().__init__(f"parameter '{name}': {reason}")
+        self.name = name
+        self.reason = reason
+
+
+_TYPE_NAMES = {bool: 'bool', int: 'int', float: 'float', str: 'str'}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Declaration of one parameter.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name, with the unit in it where it has one (``inertia_kg_m2``).
+    type : type
+        One of ``bool``, ``int``, ``float``, ``str``.
+    default : Any
+        Default (nominal) value.
+    unit : str
+        Unit in words, ``''`` for dimensionless.
+    description : str
+        One sentence, shown in descriptors and docs.
+    min, max : float, optional
+        Inclusive numeric range.
+    choices : tuple, optional
+        Allowed values (strings, or numbers such as ``B_c = ±1``).
+    read_only : bool
+        Structural: fixed once the node is constructed (model orders, period).
+    exclusive_min : bool
+        ``min`` itself is not allowed (e.g. strictly positive values).
+    """
+
+    name: str
+    type: type
+    default: Any
+    unit: str
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: tuple | None = None
+    read_only: bool = False
+    exclusive_min: bool = False
+
+    def range_text(self) -> str:
+        """Human-readable valid range, used in error messages and docs."""
+        if self.choices is not None:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.type is bool:
+            return 'true or false'
+        lo = '-inf' if self.min is None else repr(self.min)
+        hi = 'inf' if self.max is None else repr(self.max)
+        left = '(' if (self.exclusive_min or self.min is None) else '['
+        return f"{_TYPE_NAMES[self.type]} in {left}{lo}, {hi}]"
+
+    def coerce(self, value: Any) -> Any:
+        """Validate ``value`` and return it converted to the declared type.
+
+        Ints are accepted for float parameters; strings are parsed (command line). Booleans are
+        never accepted as numbers and numbers never as booleans.
+
+        Raises
+        ------
+        ParamError
+            Wrong type, not finite, outside the range, or not one of the choices.
+        """
+        v = value
+        if isinstance(v, str) and self.type is not str:
+            v = _parse_text(self, v)
+        if self.type is bool:
+            if not isinstance(v, bool):
+                raise ParamError(self.name, f"expected bool, got {type(value).__name__} {value!r}")
+        elif self.type is int:
+            if isinstance(v, bool) or not isinstance(v, int):
+                if isinstance(v, float) and v.is_integer():
+                    v = int(v)
+                else:
+                    raise ParamError(self.name, f"expected int ({self.range_text()}), got {value!r}")
+        elif self.type is float:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ParamError(self.name, f"expected float ({self.range_text()}), got {value!r}")
+            v = float(v)
+            if not math.isfinite(v):
+                raise ParamError(self.name, f"must be finite ({self.range_text()}), got {value!r}")
+        elif self.type is str:
+            if not isinstance(v, str):
+                raise ParamError(self.name, f"expected str ({self.range_text()}), got {value!r}")
+        if self.choices is not None:
+            if v not in self.choices:
+                raise ParamError(self.name, f"{value!r} is not {self.range_text()}")
+            return v
+        if self.type in (int, float):
+            below = self.min is not None and (v <= self.min if self.exclusive_min else v < self.min)
+            above = self.max is not None and v > self.max
+            if below or above:
+                raise ParamError(self.name, f"{value!r} is outside {self.range_text()}")
+        return v
+
+
+def _parse_text(spec: ParamSpec, text: str) -> Any:
+    t = text.strip()
+    if spec.type is bool:
+        low = t.lower()
+        if low in ('true', '1', 'yes', 'on'):
+            return True
+        if low in ('false', '0', 'no', 'off'):
+            return False
+        raise ParamError(spec.name, f"expected true/false, got {text!r}")
+    try:
+        if spec.type is int:
+            f = float(t)
+            if not f.is_integer():
+                raise ValueError
+            return int(f)
+        return float(t)
+    except ValueError:
+        raise ParamError(spec.name, f"expected {_TYPE_NAMES[spec.type]} ({spec.range_text()}), "
+                         f"got {text!r}") from None
+
+
+@dataclass
+class ParamTable:
+    """An ordered set of :class:`ParamSpec` with validation of whole configurations.
+
+    Parameters
+    ----------
+    title : str
+        What the table configures (used in docs).
+    specs : iterable of ParamSpec
+        The declarations; names must be unique.
+    checks : iterable of callable, optional
+        Cross-parameter checks ``f(values: dict) -> str | None`` returning a reason to reject.
+    """
+
+    title: str
+    specs: Iterable[ParamSpec]
+    checks: Iterable = field(default_factory=tuple)
+
+    def __post_init__(self):
+        self.specs = tuple(self.specs)
+        self.checks = tuple(self.checks)
+        self.by_name = {}
+        for s in self.specs:
+            if s.name in self.by_name:
+                raise ValueError(f"duplicate parameter {s.name}")
+            if s.type not in _TYPE_NAMES:
+                raise ValueError(f"{s.name}: unsupported type {s.type}")
+            s.coerce(s.default)  # a default outside its own range is a programming error
+            self.by_name[s.name] = s
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.by_name
+
+    def __getitem__(self, name: str) -> ParamSpec:
+        return self.by_name[name]
+
+    def names(self) -> list[str]:
+        """Parameter names in declaration order."""
+        return [s.name for s in self.specs]
+
+    def defaults(self) -> dict:
+        """The nominal configuration."""
+        return {s.name: s.default for s in self.specs}
+
+    def validate(self, values: Mapping[str, Any], base: Mapping[str, Any] | None = None) -> dict:
+        """Validate a (partial) configuration on top of ``base`` (defaults when None).
+
+        Returns
+        -------
+        dict
+            The complete, coerced configuration.
+
+        Raises
+        ------
+        ParamError
+            Unknown name, bad value, or a failed cross-parameter check. Nothing is changed.
+        """
+        out = dict(self.defaults() if base is None else base)
+        for name, value in values.items():
+            if name not in self.by_name:
+                raise ParamError(name, f"unknown parameter of {self.title}")
+            out[name] = self.by_name[name].coerce(value)
+        for check in self.checks:
+            reason = check(out)
+            if reason:
+                raise ParamError(reason.split(':', 1)[0], reason.split(':', 1)[-1].strip())
+        return out
+
+
+def load_ros_params_yaml(path: str, node_names: Iterable[str]) -> dict:
+    """Read ``node: ros__parameters: {...}`` sections of a ROS 2 parameter file.
+
+    Parameters
+    ----------
+    path : str
+        YAML file in the ROS 2 parameter format (``/**`` wildcard sections are honoured).
+    node_names : iterable of str
+        Nodes whose parameters are wanted; their sections are merged in order.
+
+    Returns
+    -------
+    dict
+        Parameter name → value (not yet validated).
+
+    Raises
+    ------
+    ParamError
+        The file is not a ROS parameter file.
+    """
+    import yaml  # local import: yaml is only needed on this path
+
+    try:
+        with open(path, encoding='utf-8') as fh:
+            doc = yaml.safe_load(fh) or {}
+    except OSError as exc:
+        raise ParamError('params_file', f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParamError('params_file', f"{path} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ParamError('params_file', f"{path}: top level must be a mapping of node names")
+    out: dict = {}
+    for key in ['/**', *node_names]:
+        for cand in (key, '/' + key.lstrip('/')):
+            sec = doc.get(cand)
+            if sec is None:
+                continue
+            if not isinstance(sec, dict) or not isinstance(sec.get('ros__parameters'), dict):
+                raise ParamError('params_file', f"{path}: section {cand!r} needs 'ros__parameters'")
+            out.update(sec['ros__parameters'])
+    return out
+
+
+def to_ros_params_yaml(node_name: str, table: ParamTable, values: Mapping[str, Any] | None = None) -> str:
+    """Render a table as a commented ROS 2 parameter file (what ``config/*.yaml`` holds)."""
+    vals = table.defaults() if values is None else values
+    lines = [f"# {table.title}. Generated from the parameter spec; edit values, not names.",
+             f"# Regenerate: python -m rfpt_sim.params --write-config", f"{node_name}:",
+             "  ros__parameters:"]
+    for s in table.specs:
+        unit = f" [{s.unit}]" if s.unit else ''
+        ro = ' (read-only)' if s.read_only else ''
+        lines.append(f"    # {s.description}{unit}; {s.range_text()}{ro}")
+        lines.append(f"    {s.name}: {_yaml_scalar(vals[s.name])}")
+    return '\n'.join(lines) + '\n'
+
+
+def _yaml_scalar(v: Any) -> str:
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, float):
+        r = repr(v)
+        return r if ('.' in r or 'e' in r or 'inf' in r or 'nan' in r) else r + '.0'
+    if isinstance(v, str):
+        return "'" + v.replace("'", "''") + "'"
+    return repr(v)
+
+
+def markdown_table(table: ParamTable) -> str:
+    """A Markdown table of the specs, for docs/PARAMETERS.md."""
+    rows = ['| name | type | default | unit | range | description |', '|---|---|---|---|---|---|']
+    for s in table.specs:
+        ro = ' (read-only)' if s.read_only else ''
+        rows.append(f"| `{s.name}` | {_TYPE_NAMES[s.type]} | `{_yaml_scalar(s.default)}` | {s.unit} | "
+                    f"{s.range_text()} | {s.description}{ro} |")
+    return '\n'.join(rows) + '\n'

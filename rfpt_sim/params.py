@@ -1,0 +1,110 @@
+"""Plant parameters: the nominal FIT0185-like gear motor of DESIGN.md §3, one declaration each.
+
+``python -m rfpt_sim.params --write-config`` regenerates ``config/*.yaml`` and
+``docs/PARAMETERS.md`` from the specs; a test checks they are current.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+from rfpt_controller.paramspec import ParamSpec, ParamTable, markdown_table, to_ros_params_yaml
+
+P = ParamSpec
+
+
+def _check_dead_zone(v: dict) -> str | None:
+    if v['dead_zone_pwm'] >= v['pwm_max']:
+        return f"dead_zone_pwm: must be below pwm_max ({v['pwm_max']}), got {v['dead_zone_pwm']}"
+    return None
+
+
+def _check_friction(v: dict) -> str | None:
+    if v['static_friction_nm'] < v['coulomb_friction_nm']:
+        return (f"static_friction_nm: must be >= coulomb_friction_nm ({v['coulomb_friction_nm']}), "
+                f"got {v['static_friction_nm']}")
+    return None
+
+
+PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
+    P('dt_s', float, 1e-3, 's', 'Sample period: one joint state and one zero-order-held command per step',
+      min=1e-5, max=0.1, read_only=True),
+    P('substeps', int, 10, '', 'Integration substeps of the mechanics per sample', min=1, max=1000),
+    P('supply_voltage_v', float, 12.0, 'V', 'H-bridge supply voltage', min=0.0, max=48.0,
+      exclusive_min=True),
+    P('resistance_ohm', float, 1.71, 'ohm', 'Armature resistance R (inductance neglected)', min=0.0,
+      max=100.0, exclusive_min=True),
+    P('back_emf_v_s_per_rad', float, 1.31, 'V*s/rad', 'Back-EMF constant k_e, output-shaft referred',
+      min=0.0, max=100.0),
+    P('torque_constant_nm_per_a', float, 0.664, 'N*m/A', 'Torque constant k_t at the output shaft '
+      '(gear efficiency ≈0.51 lumped in)', min=0.0, max=100.0),
+    P('inertia_kg_m2', float, 0.03, 'kg*m^2', 'Output-shaft inertia J (plausible 0.017-0.05)', min=0.0,
+      max=10.0, exclusive_min=True),
+    P('viscous_friction_nm_s_per_rad', float, 0.008, 'N*m*s/rad', 'Viscous friction b', min=0.0, max=10.0),
+    P('coulomb_friction_nm', float, 0.23, 'N*m', 'Coulomb friction τ_c', min=0.0, max=10.0),
+    P('static_friction_nm', float, 0.39, 'N*m', 'Static (break-away) friction τ_s', min=0.0, max=10.0),
+    P('stribeck_velocity_rad_s', float, 0.05, 'rad/s', 'Stribeck velocity v_s', min=0.0, max=10.0,
+      exclusive_min=True),
+    P('stick_velocity_rad_s', float, 1e-3, 'rad/s', 'Karnopp stick band: stuck while |ω| below this and '
+      '|drive torque| <= τ_s', min=0.0, max=1.0, exclusive_min=True),
+    P('pwm_max', float, 255.0, 'PWM', 'H-bridge PWM full scale (Teensy 8-bit)', min=1.0, max=65535.0),
+    P('dead_zone_pwm', float, 20.0, 'PWM', 'abs(PWM) <= this gives no voltage; above, duty = '
+      '(abs(PWM) - dead zone)/(pwm_max - dead zone)', min=0.0, max=65535.0),
+    P('pwm_integer', bool, True, '', 'Round the command to an integer PWM as the MCU does'),
+    P('spring_enabled', bool, False, '', 'Spring load of eq 29 attached (with the coupling inertia θ_w)'),
+    P('spring_stiffness_n_per_m', float, 300.0, 'N/m', 'Spring constant D_s (eq 29)', min=0.0, max=1e5),
+    P('spring_lever_m', float, 0.03, 'm', 'Lever length l_e (eq 29)', min=0.0, max=1.0, exclusive_min=True),
+    P('spring_mount_distance_m', float, 0.06, 'm', 'Distance l_t from shaft to spring mount (eq 29)',
+      min=0.0, max=1.0, exclusive_min=True),
+    P('spring_rest_length_m', float, 0.04, 'm', 'Spring length l_r0 at q = 0 (eq 29)', min=0.0, max=1.0),
+    P('coupling_inertia_kg_m2', float, 5e-4, 'kg*m^2', 'Coupling inertia θ_w (eq 29)', min=0.0, max=10.0),
+    P('encoder_counts_per_rev', int, 8384, 'counts/rev', 'Quadrature counts per output revolution '
+      '(16 PPR × 131 × 4)', min=1, max=10_000_000),
+    P('initial_position_rad', float, 4.0 * math.pi, 'rad', 'Shaft position at t = 0 (on the trajectory)',
+      min=-1e6, max=1e6),
+    P('initial_velocity_rad_s', float, 0.0, 'rad/s', 'Shaft velocity at t = 0', min=-1e3, max=1e3),
+], checks=(_check_dead_zone, _check_friction))
+
+
+def main(args=None) -> int:
+    """Write ``config/controller.yaml``, ``config/sim.yaml`` and ``docs/PARAMETERS.md``."""
+    from rfpt_controller.params import CONTROLLER_PARAMS
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--write-config', action='store_true', help='regenerate the files')
+    ap.add_argument('--root', default=os.path.join(os.path.dirname(__file__), '..'))
+    ns = ap.parse_args(args)
+    files = generated_files()
+    if not ns.write_config:
+        for path, text in files.items():
+            print(f'--- {path}\n{text}')
+        return 0
+    for rel, text in files.items():
+        path = os.path.join(ns.root, rel)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        print(f'wrote {rel}')
+    return 0
+
+
+def generated_files() -> dict:
+    """Relative path → content of every file generated from the parameter specs."""
+    from rfpt_controller.params import CONTROLLER_PARAMS
+
+    doc = ['# Parameters', '',
+           'Generated from the parameter specs (`python -m rfpt_sim.params --write-config`). '
+           'Each parameter is declared once; the ROS descriptors, `config/*.yaml`, the `--set` '
+           'option of the tools and this page all come from that declaration.', '',
+           '## Controller node (`controller`)', '', markdown_table(CONTROLLER_PARAMS),
+           '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS)]
+    return {
+        'config/controller.yaml': to_ros_params_yaml('controller', CONTROLLER_PARAMS),
+        'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS),
+        'docs/PARAMETERS.md': '\n'.join(doc),
+    }
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
