@@ -1,0 +1,52 @@
+# Gear-motor plant (rfpt_sim). Generated from the parameter spec; edit values, not names.
+# Regenerate: python -m rfpt_sim.params --write-config
+sim:
+  ros__parameters:
+    # Sample period: one joint state and one zero-order-held command per step [s]; float in [1e-05, 0.1] (read-only)
+    dt_s: 0.001
+    # Integration substeps of the mechanics per sample; int in [1, 1000]
+    substeps: 10
+    # H-bridge supply voltage [V]; float in (0.0, 48.0]
+    supply_voltage_v: 12.0
+    # Armature resistance R (inductance neglected) [ohm]; float in (0.0, 100.0]
+    resistance_ohm: 1.71
+    # Back-EMF constant k_e, output-shaft referred [V*s/rad]; float in [0.0, 100.0]
+    back_emf_v_s_per_rad: 1.31
+    # Torque constant k_t at the output shaft (gear efficiency ≈0.51 lumped in) [N*m/A]; float in [0.0, 100.0]
+    torque_constant_nm_per_a: 0.664
+    # Output-shaft inertia J (plausible 0.017-0.05) [kg*m^2]; float in (0.0, 10.0]
+    inertia_kg_m2: 0.03
+    # Viscous friction b [N*m*s/rad]; float in [0.0, 10.0]
+    viscous_friction_nm_s_per_rad: 0.008
+    # Coulomb friction τ_c [N*m]; float in [0.0, 10.0]
+    coulomb_friction_nm: 0.23
+    # Static (break-away) friction τ_s [N*m]; float in [0.0, 10.0]
+    static_friction_nm: 0.39
+    # Stribeck velocity v_s [rad/s]; float in (0.0, 10.0]
+    stribeck_velocity_rad_s: 0.05
+    # Karnopp stick band: stuck while |ω| below this and |drive torque| <= τ_s [rad/s]; float in (0.0, 1.0]
+    stick_velocity_rad_s: 0.001
+    # H-bridge PWM full scale (Teensy 8-bit) [PWM]; float in [1.0, 65535.0]
+    pwm_max: 255.0
+    # abs(PWM) <= this gives no voltage; above, duty = (abs(PWM) - dead zone)/(pwm_max - dead zone) [PWM]; float in [0.0, 65535.0]
+    dead_zone_pwm: 20.0
+    # Round the command to an integer PWM as the MCU does; true or false
+    pwm_integer: true
+    # Spring load of eq 29 attached (with the coupling inertia θ_w); true or false
+    spring_enabled: false
+    # Spring constant D_s (eq 29) [N/m]; float in [0.0, 100000.0]
+    spring_stiffness_n_per_m: 300.0
+    # Lever length l_e (eq 29) [m]; float in (0.0, 1.0]
+    spring_lever_m: 0.03
+    # Distance l_t from shaft to spring mount (eq 29) [m]; float in (0.0, 1.0]
+    spring_mount_distance_m: 0.06
+    # Spring length l_r0 at q = 0 (eq 29) [m]; float in [0.0, 1.0]
+    spring_rest_length_m: 0.04
+    # Coupling inertia θ_w (eq 29) [kg*m^2]; float in [0.0, 10.0]
+    coupling_inertia_kg_m2: 0.0005
+    # Quadrature counts per output revolution (16 PPR × 131 × 4) [counts/rev]; int in [1, 10000000]
+    encoder_counts_per_rev: 8384
+    # Shaft position at t = 0 (on the trajectory) [rad]; float in [-1000000.0, 1000000.0]
+    initial_position_rad: 12.566370614359172
+    # Shaft velocity at t = 0 [rad/s]; float in [-1000.0, 1000.0]
+    initial_velocity_rad_s: 0.0

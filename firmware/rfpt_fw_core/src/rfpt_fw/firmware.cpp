@@ -1,0 +1,318 @@
+// MCU logic, PROTOCOL §3-§7.
+#include "rfpt_fw/firmware.hpp"
+
+namespace rfpt_fw {
+
+Firmware::Firmware(Hal& hal, const Config& cfg) : hal_(hal), cfg_(cfg) {
+  if (cfg_.pwm_max < 0 || cfg_.pwm_max > kPwmMax) {
+    cfg_.pwm_max = kPwmMax;  // never drive beyond the 8-bit range
+  }
+}
+
+void Firmware::begin() {
+  // PROTOCOL §6: outputs LOW at boot.
+  set_output(0);
+  state_ = McuState::kDisarmed;
+  faults_ = 0;
+  session_ = 0;
+  cmd_valid_ = false;
+  interval_pwm_ = 0;
+  interval_flags_ = 0;
+  have_prev_tick_ = false;
+  was_connected_ = false;
+  ack_pending_ = false;
+  pong_pending_ = false;
+  asm_.reset();
+}
+
+void Firmware::set_output(std::int16_t pwm) {
+  pwm_out_ = pwm;
+  hal_.set_pwm(pwm);
+}
+
+std::int16_t Firmware::clamp_pwm(std::int16_t pwm, bool* clamped) const {
+  // PROTOCOL §4.1: any i16 is legal on the wire, the MCU clamps to +-pwm_max (integer arithmetic).
+  const std::int16_t hi = cfg_.pwm_max;
+  const std::int16_t lo = static_cast<std::int16_t>(-cfg_.pwm_max);
+  *clamped = pwm > hi || pwm < lo;
+  return pwm > hi ? hi : (pwm < lo ? lo : pwm);
+}
+
+void Firmware::disarm_now() {
+  cmd_valid_ = false;
+  set_output(0);
+}
+
+void Firmware::enter_fault(std::uint16_t bit) {
+  // PROTOCOL §7: latched, output 0 at once.
+  faults_ = static_cast<std::uint16_t>(faults_ | bit);
+  state_ = McuState::kFault;
+  disarm_now();
+}
+
+void Firmware::link_lost() {
+  // PROTOCOL §7 HOST_LINK_LOST: ARMED -> DISARMED, session dropped, FAULT stays.
+  faults_ = static_cast<std::uint16_t>(faults_ | fault::kHostLinkLost);
+  if (state_ == McuState::kArmed) {
+    state_ = McuState::kDisarmed;
+  }
+  disarm_now();
+  session_ = 0;
+  ack_pending_ = false;
+  pong_pending_ = false;
+  asm_.reset();  // drop a half-received frame of the old connection
+}
+
+void Firmware::on_rx(const std::uint8_t* data, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    switch (asm_.push(data[i])) {
+      case FrameAssembler::Event::kFrame:
+        handle_encoded(asm_.data(), asm_.size());
+        break;
+      case FrameAssembler::Event::kOversize:
+        count_bad_frame(ParseStatus::kOversize);
+        break;
+      case FrameAssembler::Event::kNone:
+        break;
+    }
+  }
+}
+
+void Firmware::count_bad_frame(ParseStatus s) {
+  switch (s) {
+    case ParseStatus::kOversize: ++stats_.oversize_errors; break;
+    case ParseStatus::kCobs: ++stats_.cobs_errors; break;
+    case ParseStatus::kShort: ++stats_.short_errors; break;
+    case ParseStatus::kCrc: ++stats_.crc_errors; break;
+    case ParseStatus::kVersion: ++stats_.version_errors; break;
+    case ParseStatus::kType: ++stats_.type_errors; break;
+    case ParseStatus::kLength: ++stats_.length_errors; break;
+    case ParseStatus::kOk: return;
+  }
+  // PROTOCOL §7 RX_STORM: >= threshold bad frames within one window while ARMED.
+  const std::uint32_t now = hal_.micros();
+  if (storm_count_ == 0 || now - storm_start_us_ >= cfg_.storm_window_us) {
+    storm_start_us_ = now;
+    storm_count_ = 0;
+  }
+  if (storm_count_ < 0xFFFFu) {
+    ++storm_count_;
+  }
+  if (state_ == McuState::kArmed && storm_count_ >= cfg_.storm_threshold) {
+    enter_fault(fault::kRxStorm);
+  }
+}
+
+void Firmware::handle_encoded(const std::uint8_t* enc, std::size_t n) {
+  std::uint8_t scratch[kMaxFrameSize];
+  FrameView f;
+  const ParseStatus s = parse_encoded(enc, n, Direction::kToMcu, scratch, &f);
+  if (s != ParseStatus::kOk) {
+    count_bad_frame(s);
+    return;
+  }
+  handle_frame(f);
+}
+
+void Firmware::handle_frame(const FrameView& f) {
+  const std::uint32_t now = hal_.micros();
+  // PROTOCOL §5: session and sequence rules.
+  if (f.type == FrameType::kHello) {
+    if (f.session == 0) {
+      ++stats_.no_session;
+      return;
+    }
+    if (f.session == session_ && !seq_newer(f.seq, rx_last_seq_)) {
+      if (f.seq == rx_last_seq_) {
+        ++stats_.duplicates;
+      } else {
+        ++stats_.old_seq;
+      }
+      return;
+    }
+  } else {
+    if (session_ == 0) {
+      ++stats_.no_session;
+      return;
+    }
+    if (f.session != session_) {
+      ++stats_.wrong_session;
+      return;
+    }
+    const std::uint16_t d = seq_delta(f.seq, rx_last_seq_);
+    if (d == 0) {
+      ++stats_.duplicates;
+      return;
+    }
+    if (d >= 0x8000u) {
+      ++stats_.old_seq;
+      return;
+    }
+    stats_.seq_gaps += static_cast<std::uint32_t>(d - 1u);
+  }
+  rx_last_seq_ = f.seq;
+  ++stats_.rx_ok;
+
+  switch (f.type) {
+    case FrameType::kHello: {
+      // PROTOCOL §5 HELLO rule: (re)start the session, ARMED -> DISARMED, FAULT stays.
+      session_ = f.session;
+      if (state_ == McuState::kArmed) {
+        state_ = McuState::kDisarmed;
+      }
+      disarm_now();
+      ack_nonce_ = unpack_hello(f.payload).nonce;
+      ack_pending_ = true;
+      pong_pending_ = false;
+      break;
+    }
+    case FrameType::kArm:
+      if (!hal_.host_connected()) {
+        ++stats_.arms_refused;
+        break;
+      }
+      if (state_ != McuState::kArmed) {  // PROTOCOL §6: ARM while ARMED is a no-op
+        state_ = McuState::kArmed;
+        faults_ = 0;
+        cmd_valid_ = false;
+        cmd_pwm_ = 0;
+        last_cmd_us_ = now;  // the watchdog starts at ARM
+        storm_count_ = 0;
+      }
+      break;
+    case FrameType::kDisarm:
+      if (state_ == McuState::kArmed) {
+        state_ = McuState::kDisarmed;
+      }
+      disarm_now();
+      break;
+    case FrameType::kCmd: {
+      last_cmd_seq_ = f.seq;
+      if (state_ != McuState::kArmed) {
+        ++stats_.cmds_ignored;
+        break;
+      }
+      const CmdPayload c = unpack_cmd(f.payload);
+      cmd_pwm_ = c.pwm;
+      cmd_answers_seq_ = c.answers_seq;
+      cmd_valid_ = true;
+      last_cmd_us_ = now;  // feeds the watchdog
+      break;
+    }
+    case FrameType::kPing:
+      for (std::size_t i = 0; i < f.payload_len; ++i) {
+        pong_data_[i] = f.payload[i];
+      }
+      pong_len_ = f.payload_len;
+      pong_pending_ = true;
+      break;
+    case FrameType::kTlm:
+    case FrameType::kHelloAck:
+    case FrameType::kPong:
+      break;  // unreachable: parse_encoded(kToMcu) rejects MCU->host types
+  }
+}
+
+void Firmware::send(FrameType type, const std::uint8_t* payload, std::size_t len) {
+  std::uint8_t wire[kMaxWireSize];
+  const std::size_t n = build_wire(type, session_, tx_seq_, payload, len, wire, sizeof wire);
+  if (n == 0) {
+    return;
+  }
+  tx_seq_ = static_cast<std::uint16_t>(tx_seq_ + 1u);  // PROTOCOL §5: +1 per frame sent
+  if (hal_.write(wire, n) == n) {
+    ++stats_.tx_frames;
+  } else {
+    ++stats_.tx_dropped;
+    faults_ = static_cast<std::uint16_t>(faults_ | fault::kTxOverrun);
+  }
+}
+
+void Firmware::tick() {
+  // PROTOCOL §6 step 1: sample.
+  const std::uint32_t now = hal_.micros();
+  const std::int32_t enc = hal_.encoder_counts();
+  const bool connected = hal_.host_connected();
+  ++stats_.ticks;
+
+  if (have_prev_tick_ && now - prev_tick_us_ > 2u * cfg_.tick_period_us) {
+    faults_ = static_cast<std::uint16_t>(faults_ | fault::kTickOverrun);
+  }
+
+  // step 2: DTR drop (PROTOCOL §7 HOST_LINK_LOST).
+  if (was_connected_ && !connected) {
+    link_lost();
+  }
+  was_connected_ = connected;
+
+  // step 3: watchdog, encoder jump (PROTOCOL §7).
+  if (state_ == McuState::kArmed) {
+    if (now - last_cmd_us_ >= cfg_.watchdog_us) {
+      enter_fault(fault::kWatchdog);
+    } else if (cfg_.encoder_jump_max_counts != 0 && have_prev_tick_) {
+      // wrap-safe difference of the 32-bit counter
+      const std::uint32_t ud = static_cast<std::uint32_t>(enc) - static_cast<std::uint32_t>(prev_encoder_);
+      const std::uint32_t mag = (ud & 0x80000000u) ? (0u - ud) : ud;
+      if (mag > cfg_.encoder_jump_max_counts) {
+        enter_fault(fault::kEncoderJump);
+      }
+    }
+  }
+  have_prev_tick_ = true;
+  prev_tick_us_ = now;
+  prev_encoder_ = enc;
+
+  // step 4: the value that was in effect during the interval that just ended.
+  TlmPayload t;
+  t.t_us = now;
+  t.encoder_counts = enc;
+  t.pwm_applied = interval_pwm_;
+  t.applied_answers_seq = interval_answers_seq_;
+  t.flags = interval_flags_;
+
+  // step 5: apply the latest valid command for the next interval (zero-order hold).
+  std::int16_t next = 0;
+  std::uint8_t flags = 0;
+  if (state_ == McuState::kArmed && cmd_valid_) {
+    bool clamped = false;
+    next = clamp_pwm(cmd_pwm_, &clamped);
+    flags = static_cast<std::uint8_t>(tlm_flag::kCmdValid | (clamped ? tlm_flag::kPwmClamped : 0u));
+    interval_answers_seq_ = cmd_answers_seq_;
+  }
+  set_output(next);
+  interval_pwm_ = next;
+  interval_flags_ = flags;
+
+  // step 6: send.
+  if (!connected) {
+    return;
+  }
+  if (ack_pending_) {
+    HelloAckPayload a;
+    a.nonce = ack_nonce_;
+    a.fw_version = kFwVersion;
+    a.watchdog_ms = static_cast<std::uint16_t>(cfg_.watchdog_us / 1000u);
+    a.tick_period_us = static_cast<std::uint16_t>(cfg_.tick_period_us);
+    a.pwm_max = static_cast<std::uint16_t>(cfg_.pwm_max);
+    std::uint8_t p[kHelloAckPayloadSize];
+    pack_hello_ack(a, p);
+    send(FrameType::kHelloAck, p, sizeof p);
+    ack_pending_ = false;
+  }
+  if (pong_pending_) {
+    send(FrameType::kPong, pong_data_, pong_len_);
+    pong_pending_ = false;
+  }
+  t.last_cmd_seq = last_cmd_seq_;
+  t.state = static_cast<std::uint8_t>(state_);
+  t.fault_bits = faults_;
+  t.crc_errors = static_cast<std::uint16_t>(stats_.crc_errors & 0xFFFFu);
+  t.frame_errors = static_cast<std::uint16_t>(stats_.frame_errors() & 0xFFFFu);
+  t.seq_rejects = static_cast<std::uint16_t>(stats_.seq_rejects() & 0xFFFFu);
+  t.rx_ok = static_cast<std::uint16_t>(stats_.rx_ok & 0xFFFFu);
+  std::uint8_t p[kTlmPayloadSize];
+  pack_tlm(t, p);
+  send(FrameType::kTlm, p, sizeof p);
+}
+
+}  // namespace rfpt_fw

@@ -1,0 +1,101 @@
+"""RLS (eqs 25-26, corrected) against a known Hammerstein system and batch least squares (eq 21)."""
+import numpy as np
+import pytest
+
+from rfpt_controller.hammerstein import (HammersteinRegressor, RecursiveLeastSquares,
+                                         batch_least_squares, n_hammerstein_params)
+
+
+def simulate_hammerstein(theta, n, na, nb, steps, seed, noise=0.0):
+    """Drive y_k = ψ_kᵀΘ with a seeded random input; return (regressor rows, responses)."""
+    rng = np.random.default_rng(seed)
+    reg = HammersteinRegressor(n, na, nb)
+    rows, ys = [], []
+    y = 0.0
+    for _ in range(steps):
+        q = rng.uniform(-2.0, 2.0)
+        reg.set_input(q)
+        y = float(reg.psi @ theta) + noise * rng.standard_normal()
+        if reg.full:
+            rows.append(reg.psi.copy())
+            ys.append(y)
+        reg.advance(y)
+    return np.array(rows), np.array(ys)
+
+
+# a stable ARX with a quadratic input nonlinearity: u = Q + 0.3 Q², β = (0.5, 0.2, -0.1, 0.05)
+ALPHA = np.array([-0.5, 0.2, -0.05])      # Θ holds -α: y_k = 0.5 y_{k-1} - 0.2 y_{k-2} + 0.05 y_{k-3} + ...
+BETA = np.array([0.5, 0.2, -0.1, 0.05])
+GAMMA2 = 0.3
+THETA = np.concatenate([-ALPHA, BETA, BETA * GAMMA2])
+
+
+def test_parameter_count_matches_paper():
+    assert n_hammerstein_params(2, 3, 3) == 11
+
+
+def test_regressor_layout():
+    reg = HammersteinRegressor(2, 3, 3)
+    for k, (y, q) in enumerate([(1.0, 10.0), (2.0, 20.0), (3.0, 30.0), (4.0, 40.0), (5.0, 50.0)]):
+        reg.set_input(q)
+        reg.advance(y)
+    reg.set_input(60.0)
+    # ψ = [y_{k-1}, y_{k-2}, y_{k-3}, Q_{k-1} .. Q_{k-4}, Q²_{k-1} .. Q²_{k-4}]
+    np.testing.assert_array_equal(reg.psi, [5, 4, 3, 60, 50, 40, 30, 3600, 2500, 1600, 900])
+
+
+def test_rls_recovers_known_hammerstein():
+    rows, ys = simulate_hammerstein(THETA, 2, 3, 3, 3000, seed=1, noise=1e-4)
+    rls = RecursiveLeastSquares(11, p0=100.0)
+    for psi, y in zip(rows, ys):
+        rls.update(psi, y)
+    np.testing.assert_allclose(rls.theta, THETA, atol=2e-3)
+    # γ_2 = κ_j2 / β_j recovered from the product form of eq 17
+    np.testing.assert_allclose(rls.theta[7:] / rls.theta[3:7], GAMMA2, atol=0.05)
+
+
+def test_rls_equals_batch_least_squares():
+    rows, ys = simulate_hammerstein(THETA, 2, 3, 3, 500, seed=7, noise=0.05)
+    rls = RecursiveLeastSquares(11, p0=100.0)
+    for psi, y in zip(rows, ys):
+        rls.update(psi, y)
+    # RLS with Θ(0)=0, P(0)=p0·I is the regularised batch solution of eq 21
+    np.testing.assert_allclose(rls.theta, batch_least_squares(rows, ys, p0=100.0), rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.inv(rls.P), rows.T @ rows + np.eye(11) / 100.0, rtol=1e-6)
+    assert rls.trace_p == pytest.approx(np.trace(rls.P), rel=1e-9)
+
+
+def test_forgetting_tracks_parameter_change():
+    rows1, ys1 = simulate_hammerstein(THETA, 2, 3, 3, 1500, seed=3)
+    theta2 = THETA * np.r_[np.ones(3), 2.0 * np.ones(8)]
+    rows2, ys2 = simulate_hammerstein(theta2, 2, 3, 3, 1500, seed=4)
+    fits = {}
+    for lam in (1.0, 0.98):
+        rls = RecursiveLeastSquares(11, p0=100.0, forgetting=lam, trace_max=1e12)
+        for psi, y in zip(np.r_[rows1, rows2], np.r_[ys1, ys2]):
+            rls.update(psi, y)
+        fits[lam] = np.abs(rls.theta - theta2).max()
+    assert fits[0.98] < 1e-6 < fits[1.0] or fits[0.98] < fits[1.0] / 100
+
+
+def test_covariance_guard_resets_on_blow_up():
+    rls = RecursiveLeastSquares(3, p0=1.0, forgetting=0.9, trace_max=50.0)
+    psi = np.array([1.0, 0.0, 0.0])  # excites one direction only: the others grow as λ^-k
+    for _ in range(40):
+        rls.update(psi, 2.0)
+    assert rls.guard_resets >= 1
+    assert rls.trace_p <= 50.0
+    assert rls.theta[0] == pytest.approx(2.0, rel=1e-3)
+
+
+def test_forecast_equals_full_regressor_product():
+    rng = np.random.default_rng(5)
+    reg = HammersteinRegressor(2, 3, 3)
+    theta = rng.normal(size=11)
+    for _ in range(8):
+        reg.set_input(rng.normal())
+        reg.advance(rng.normal())
+    base = reg.forecast_base(theta)
+    full = reg.psi.copy()
+    full[3], full[7] = 1.7, 1.7 ** 2
+    assert reg.forecast(base, theta, 1.7) == pytest.approx(float(full @ theta))
