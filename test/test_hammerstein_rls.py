@@ -46,7 +46,9 @@ def test_regressor_layout():
 
 def test_rls_recovers_known_hammerstein():
     rows, ys = simulate_hammerstein(THETA, 2, 3, 3, 3000, seed=1, noise=1e-4)
-    rls = RecursiveLeastSquares(11, p0=100.0)
+    # a weak prior: the AR directions are poorly excited by a white input (cond(Ψ) ≈ 170), and the
+    # paper's P(0) = 100·I regularisation alone biases them by ~3e-3 (see the batch-LS test)
+    rls = RecursiveLeastSquares(11, p0=1e6)
     for psi, y in zip(rows, ys):
         rls.update(psi, y)
     np.testing.assert_allclose(rls.theta, THETA, atol=2e-3)
