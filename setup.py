@@ -9,6 +9,18 @@ PACKAGE = 'rfpt_testbench'
 # ``rfpt-`` console name (for the venv, where ros2cli is not installable).
 EXECUTABLES = {
     'experiment': 'rfpt_sim.experiment:main',
+    'controller': 'rfpt_controller.controller_node:main',
+    'sim': 'rfpt_sim.sim_node:main',
+    'run': 'rfpt_sim.run_node:main',
+    'param': 'rfpt_controller.param_tool_node:main',
+    'record': 'rfpt_record.recorder_node:main',
+    'replay': 'rfpt_record.replay_node:main',
+    'report': 'rfpt_record.report:main',
+    'identify': 'rfpt_record.identify:main',
+    'bridge': 'rfpt_bridge.bridge_node:main',
+    'emulator': 'rfpt_bridge.emulator_node:main',
+    'bench': 'rfpt_sim.bench:main',
+    'sweep': 'rfpt_sim.sweep:main',
 }
 
 console_scripts = []

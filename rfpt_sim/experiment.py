@@ -66,7 +66,9 @@ def run_experiment(cfg: ExperimentConfig, keep_series: bool = True) -> dict:
     n = int(round(cfg.seconds / dt))
     if n < 1:
         raise ParamError('seconds', f"run too short: {cfg.seconds} s")
-    t_arr = np.arange(n) * dt
+    # time from integer nanosecond stamps, exactly as the ROS nodes compute it from header stamps
+    dt_ns = int(round(dt * 1e9))
+    t_arr = (np.arange(n, dtype=np.int64) * dt_ns) * 1e-9
     e_arr = np.empty(n)
     cols = {c: np.empty(n) for c in SERIES_COLUMNS} if keep_series else None
     step_ctrl, step_plant = ctrl.step, plant.step
@@ -74,7 +76,7 @@ def run_experiment(cfg: ExperimentConfig, keep_series: bool = True) -> dict:
     est = ctrl.estimator
     t0 = time.perf_counter()
     for k in range(n):
-        t = k * dt
+        t = (k * dt_ns) * 1e-9
         q_meas = measure()
         applied = plant.applied_pwm
         q_true, w_true = plant.q_rad, plant.omega_rad_s
