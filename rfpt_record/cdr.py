@@ -62,7 +62,7 @@ _MISSING = object()
 
 
 def _field(msg: Any, name: str, default: Any = _MISSING) -> Any:
-    if isinstance(msg, Mapping):
+    if type(msg) is dict or isinstance(msg, Mapping):
         value = msg.get(name, default)
     else:
         value = getattr(msg, name, default)

@@ -28,7 +28,6 @@ import operator
 import os
 import platform
 import struct
-import sys
 import threading
 import time
 import warnings
@@ -1195,9 +1194,62 @@ def read_joint_state_columns(path: Union[PathLike, BinaryIO], topic: str
     }
 
 
+def recover_recording(source: Union[PathLike, BinaryIO], destination: PathLike, *,
+                      overwrite: bool = False) -> Dict[str, int]:
+    """Copy what a truncated recording holds into a complete file (with summary/footer).
+
+    rosbag2 and rosbags need the footer; this makes a killed recording readable by them.
+    Messages keep their bytes, times and order; Metadata records are copied after the new
+    file's own ``rfpt_recording`` record (so the original one wins in
+    :func:`read_metadata`), plus a ``rfpt_recovery`` record saying what was recovered.
+    Channel metadata (QoS, type hash) is copied; schemas are rebuilt from
+    :mod:`rfpt_record.msgdefs` for each type.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or binary file object
+        The truncated (or complete) recording.
+    destination : str or os.PathLike
+        New file.
+    overwrite : bool, optional
+        Replace an existing ``destination``.
+
+    Returns
+    -------
+    dict
+        Messages copied per topic.
+
+    Raises
+    ------
+    RecordingError
+        If the destination cannot be written.
+    """
+    reader = RecordingReader(source)
+    with McapRecorder(destination, overwrite=overwrite) as rec:
+        registered = set()
+        for item in reader.messages():
+            if item.topic not in registered:
+                qos = ''
+                for channel, _ in reader.channel_info().values():
+                    if channel.topic == item.topic:
+                        qos = channel.metadata.get('offered_qos_profiles', '')
+                rec.add_channel(item.topic, item.type_name, offered_qos_profiles=qos)
+                registered.add(item.topic)
+            rec.write_cdr(item.topic, item.log_time_ns, item.publish_time_ns, item.data)
+        for name, data in reader.metadata.items():
+            rec.add_metadata(name, data)
+        counts = rec.stats()
+        rec.add_metadata('rfpt_recovery', {
+            'source': str(source), 'source_truncated': str(reader.truncated),
+            'source_problem': reader.problem, 'source_bytes_read': str(reader.bytes_read),
+            'messages': str(sum(counts.values()))})
+    return counts
+
+
 __all__ = [
     'DEFAULT_CHUNK_SIZE_BYTES', 'DEFAULT_FLUSH_PERIOD_S', 'LOG_TIME_CLOCK',
     'RECORDING_METADATA_NAME', 'McapRecorder', 'RawMessage', 'RecordingError',
     'RecordingReader', 'TruncatedRecordingWarning', 'qos_profiles_yaml', 'read_bag',
+    'recover_recording',
     'read_joint_state_columns', 'read_metadata',
 ]
