@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 import operator
 import random
 import struct
@@ -176,12 +177,17 @@ def cobs_encode(data: bytes) -> bytes:
         Encoded bytes, free of 0x00, ``len(data) + 1`` long for inputs under 254 bytes.
     """
     out = bytearray()
-    for segment in bytes(data).split(_DELIM):
+    segments = bytes(data).split(_DELIM)
+    last = len(segments) - 1
+    for k, segment in enumerate(segments):
+        ends_on_full_block = len(segment) > 0 and len(segment) % 254 == 0
         # each zero-free run becomes blocks of <= 254 data bytes; 0xFF = full block, no zero
         while len(segment) >= 254:
             out.append(0xFF)
             out += segment[:254]
             segment = segment[254:]
+        if k == last and ends_on_full_block:
+            break  # classic COBS: no empty block after a final full one
         out.append(len(segment) + 1)
         out += segment
     return bytes(out)
@@ -252,6 +258,13 @@ def _sint(name: str, value: object, bits: int) -> int:
     return _check_range(name, _as_int(name, value), -(1 << (bits - 1)), (1 << (bits - 1)) - 1)
 
 
+def _as_float(name: str, value: object) -> float:
+    """Float value of a real number (int, float, numpy scalar, Fraction); no str/bytes/bool."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f'{name} must be a real number, got {type(value).__name__} {value!r}')
+    return float(value)
+
+
 def _wire_pwm(value: object) -> int:
     """Validate a wire PWM (PROTOCOL §4.1, §10): a finite integral value within i16.
 
@@ -263,10 +276,7 @@ def _wire_pwm(value: object) -> int:
     try:
         ivalue = operator.index(value)
     except TypeError:
-        try:
-            fvalue = float(value)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            raise ValueError(f'pwm must be a number, got {type(value).__name__} {value!r}') from None
+        fvalue = _as_float('pwm', value)
         if not math.isfinite(fvalue):
             raise ValueError(f'pwm must be finite, got {fvalue!r}')
         if not fvalue.is_integer():
@@ -1010,12 +1020,7 @@ def pwm_to_wire(value: float, pwm_max: int = PWM_MAX) -> int:
         If ``value`` is NaN, +-inf, bool or not a number, or ``pwm_max`` is not in 0..32767.
     """
     limit = _check_range('pwm_max', _as_int('pwm_max', pwm_max), 0, 32767)
-    if isinstance(value, bool):
-        raise ValueError('pwm must be a number, got bool')
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'pwm must be a number, got {type(value).__name__}') from None
+    x = _as_float('pwm', value)
     if not math.isfinite(x):
         raise ValueError(f'pwm must be finite, got {x!r}')
     # saturate first so huge finite values never overflow the rounding
