@@ -221,8 +221,13 @@ def encode_joint_state_fields(sec: int, nanosec: int, frame_id: str, names: Sequ
         On a non-string name, NUL in a string, non-numeric or non-1-D values, or a stamp
         outside the int32/uint32 range.
     """
-    key = (frame_id, tuple(names))
-    cached = _joint_state_prefixes.get(key)
+    if isinstance(names, str):
+        raise CdrError(f'name must be a sequence of str, got the str {names!r}')
+    try:
+        key = (frame_id, tuple(names))
+        cached = _joint_state_prefixes.get(key)
+    except TypeError as exc:  # unhashable items: not strings anyway
+        raise CdrError(f'name must be a sequence of str: {exc}')
     if cached is None:
         cached = _names_block(frame_id, key[1])
         _joint_state_prefixes.put(key, cached)

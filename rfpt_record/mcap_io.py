@@ -902,8 +902,7 @@ class RecordingReader:
                 return
             if head != b'\x89MCAP0\r\n':
                 raise ValueError(f'{self._source!r} is not an MCAP file (magic {head!r})')
-            reader = StreamReader(strict, skip_magic=True, emit_chunks=True,
-                                  record_size_limit=None)
+            reader = StreamReader(strict, skip_magic=True, emit_chunks=True)
             records = reader.records
             while True:
                 self.bytes_read = strict.offset
@@ -1085,7 +1084,8 @@ def read_joint_state_columns(path: Union[PathLike, BinaryIO], topic: str
 
     Values are placed by label: column ``j`` of ``position``/``velocity``/``effort`` holds
     ``names[j]``; a message whose array is empty (e.g. ``velocity=[]``) or lacks a label
-    has NaN there. Labels that appear only in later messages are appended as new columns.
+    has NaN there. Labels that appear only in later messages are appended as new columns;
+    values beyond a message's names get positional labels ``'#i'``.
 
     Parameters
     ----------
@@ -1150,6 +1150,9 @@ def read_joint_state_columns(path: Union[PathLike, BinaryIO], topic: str
                     arrays.append(b'')
         except struct.error as exc:
             raise cdr.CdrError(f'{topic} message {len(stamps)} ends early: {exc}')
+        width = max(len(a) for a in arrays) // 8
+        if width > len(names):  # values without labels get positional ones: '#2', ...
+            names = names + tuple(f'#{i}' for i in range(len(names), width))
         row = len(stamps)
         stamps.append(sec * cdr.NS_PER_S + nanosec)
         log_times.append(item.log_time_ns)

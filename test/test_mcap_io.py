@@ -168,6 +168,8 @@ def test_flat_stamp_and_nonfinite_values():
 @pytest.mark.parametrize('bad', [
     {'name': ['a\x00b']},
     {'name': [3]},
+    {'name': 'motor'},
+    {'name': [['unhashable']]},
     {'position': ['x']},
     {'position': np.zeros((2, 2))},
     {'stamp_ns': 2 ** 31 * 10 ** 9},
@@ -344,11 +346,14 @@ def test_joint_state_columns_fill_by_label(tmp_path):
         rec.write('/j', 2, 2, {'name': ['b', 'c'], 'position': [3.0, 4.0],
                                'velocity': [5.0, 6.0]})
         rec.write('/j', 3, 3, {'name': ['a', 'b'], 'position': [7.0]})
+        rec.write('/j', 4, 4, {'name': [], 'position': [8.0, 9.0]})
     cols = read_joint_state_columns(io.BytesIO(buf.getvalue()), '/j')
-    assert cols['names'] == ['a', 'b', 'c']
+    assert cols['names'] == ['a', 'b', 'c', '#0', '#1']
+    nan = np.nan
     np.testing.assert_array_equal(cols['position'],
-                                  [[1, 2, np.nan], [np.nan, 3, 4], [7, np.nan, np.nan]])
-    np.testing.assert_array_equal(cols['velocity'][1], [np.nan, 5, 6])
+                                  [[1, 2, nan, nan, nan], [nan, 3, 4, nan, nan],
+                                   [7, nan, nan, nan, nan], [nan, nan, nan, 8, 9]])
+    np.testing.assert_array_equal(cols['velocity'][1], [nan, 5, 6, nan, nan])
     with pytest.raises(ValueError, match='not JointState'):
         read_joint_state_columns(tmp_path / 'cols.mcap', '/clock')
 
