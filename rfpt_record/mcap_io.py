@@ -23,6 +23,7 @@ File layout (see ``docs/RECORDING.md``)
   there with :class:`RecordingReader` (which never needs the footer).
 """
 import errno as errno_module
+import importlib.metadata
 import io
 import operator
 import os
@@ -385,12 +386,12 @@ class McapRecorder:
         mono_ns = time.monotonic_ns()
         real_ns = time.time_ns()
         versions = {}
-        for module in ('mcap', 'mcap_ros2', 'numpy'):
+        for key, distribution in (('mcap', 'mcap'), ('mcap_ros2', 'mcap-ros2-support'),
+                                  ('numpy', 'numpy')):
             try:
-                from importlib.metadata import version
-                versions[f'{module}_version'] = version(module.replace('_', '-'))
-            except Exception:  # metadata lookup is best effort
-                versions[f'{module}_version'] = 'unknown'
+                versions[f'{key}_version'] = importlib.metadata.version(distribution)
+            except importlib.metadata.PackageNotFoundError:
+                versions[f'{key}_version'] = 'unknown'
         return {
             'log_time_clock': LOG_TIME_CLOCK,
             'log_time_unit': 'ns',
