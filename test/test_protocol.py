@@ -604,11 +604,11 @@ def test_fw_cmd_applied_and_telemetry_decoded():
         host = _Host(fw)
         tlm = host.handshake_and_arm()
         assert fw.state() == 'ARMED' and tlm.state == P.McuState.ARMED and fw.session() == 0x2222
-        host.fw.set_encoder(1234)
+        host.fw.set_encoder(321)  # within the 1000-count encoder-jump limit
         host.send(host.hs.cmd(100, tlm.seq))
         t1 = host.tlms(host.tick())[0]
         assert fw.pwm_applied() == 100  # applied at the tick after arrival
-        assert t1.encoder_counts == 1234 and t1.pwm_applied == 0  # interval before: still 0
+        assert t1.encoder_counts == 321 and t1.pwm_applied == 0  # interval before: still 0
         t2 = host.tlms(host.tick())[0]
         assert t2.pwm_applied == 100 and t2.applied_answers_seq == tlm.seq
         assert t2.flags == P.TlmFlag.CMD_VALID and t2.seq == P.seq_delta(t1.seq, -1)

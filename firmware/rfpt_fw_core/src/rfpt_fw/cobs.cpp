@@ -22,6 +22,9 @@ std::size_t cobs_encode(const std::uint8_t* in, std::size_t n, std::uint8_t* out
       if (code == 0xFF) {  // full block of 254 data bytes, no implied zero
         out[code_idx] = code;
         code = 1;
+        if (r + 1 == n) {
+          return w;  // input ends with a full block: no empty trailing block (classic COBS)
+        }
         code_idx = w++;
       }
     }

@@ -1,0 +1,488 @@
+// MCU state machine, watchdog, clamp, DTR, sessions (PROTOCOL §5-§7, DESIGN.md §7).
+#include <type_traits>
+
+#include "test_util.hpp"
+
+using rfpt_fw::FrameType;
+using rfpt_fw::McuState;
+using rfpt_test::Bytes;
+using rfpt_test::HostFrame;
+namespace fault = rfpt_fw::fault;
+
+namespace {
+
+class FirmwareTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    fw.begin();
+    hal.connected = true;
+  }
+
+  // -- host side --
+  void send(const Bytes& b) { fw.on_rx(b.data(), b.size()); }
+  Bytes frame(FrameType t, const std::uint8_t* p = nullptr, std::size_t n = 0) {
+    return rfpt_test::wire(t, session, seq++, p, n);
+  }
+  Bytes hello(std::uint32_t nonce = 0xABCD) {
+    std::uint8_t p[4];
+    rfpt_fw::pack_hello({nonce}, p);
+    return frame(FrameType::kHello, p, 4);
+  }
+  Bytes cmd(int pwm, std::uint16_t answers = 0) {
+    std::uint8_t p[4];
+    rfpt_fw::pack_cmd({static_cast<std::int16_t>(pwm), answers}, p);
+    return frame(FrameType::kCmd, p, 4);
+  }
+  Bytes arm() { return frame(FrameType::kArm); }
+  Bytes disarm() { return frame(FrameType::kDisarm); }
+
+  // -- time --
+  std::vector<HostFrame> tick() {
+    hal.now_us += 1000;
+    fw.tick();
+    return rfpt_test::decode_tx(hal.tx);
+  }
+  HostFrame last_tlm(const std::vector<HostFrame>& fs) {
+    for (auto it = fs.rbegin(); it != fs.rend(); ++it) {
+      if (it->type == FrameType::kTlm) return *it;
+    }
+    ADD_FAILURE() << "no TLM";
+    return HostFrame{};
+  }
+  void handshake_and_arm() {
+    send(hello());
+    tick();
+    send(arm());
+    tick();
+    ASSERT_EQ(fw.state(), McuState::kArmed);
+  }
+
+  rfpt_fw::HostHal hal;
+  rfpt_fw::Firmware fw{hal};
+  std::uint16_t session = 0x2222;
+  std::uint16_t seq = 0;
+};
+
+}  // namespace
+
+TEST(FirmwareBoot, OutputsLowAtBoot) {
+  rfpt_fw::HostHal hal;
+  rfpt_fw::Firmware fw(hal);
+  EXPECT_EQ(hal.set_pwm_calls, 0u);  // constructing touches no hardware
+  fw.begin();
+  EXPECT_EQ(hal.set_pwm_calls, 1u);
+  EXPECT_EQ(hal.pwm_out, 0);
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_EQ(fw.faults(), 0u);
+  EXPECT_EQ(fw.session(), 0u);
+  for (int i = 0; i < 10; ++i) {  // no host: silent, outputs low
+    hal.now_us += 1000;
+    fw.tick();
+  }
+  EXPECT_TRUE(hal.tx.empty());
+  EXPECT_EQ(hal.pwm_out, 0);
+}
+
+TEST_F(FirmwareTest, HelloAnsweredWithAckThenTelemetry) {
+  send(hello(0xDEADBEEF));
+  EXPECT_EQ(fw.session(), 0x2222);
+  const auto fs = tick();
+  ASSERT_EQ(fs.size(), 2u);
+  EXPECT_EQ(fs[0].type, FrameType::kHelloAck);
+  EXPECT_EQ(fs[0].session, 0x2222);
+  EXPECT_EQ(fs[0].ack.nonce, 0xDEADBEEFu);
+  EXPECT_EQ(fs[0].ack.fw_version, rfpt_fw::kFwVersion);
+  EXPECT_EQ(fs[0].ack.watchdog_ms, 100u);
+  EXPECT_EQ(fs[0].ack.tick_period_us, 1000u);
+  EXPECT_EQ(fs[0].ack.pwm_max, 255u);
+  EXPECT_EQ(fs[1].type, FrameType::kTlm);
+  EXPECT_EQ(static_cast<std::uint16_t>(fs[1].seq - fs[0].seq), 1u);  // MCU seq +1 per frame
+  EXPECT_EQ(fs[1].tlm.state, 0u);
+  EXPECT_EQ(tick().size(), 1u);  // one ACK only
+}
+
+TEST_F(FirmwareTest, CommandAppliedAtNextTickAndReportedForItsInterval) {
+  handshake_and_arm();
+  const HostFrame t0 = last_tlm(tick());
+  hal.encoder = 424;
+  send(cmd(100, t0.seq));
+  EXPECT_EQ(hal.pwm_out, 0);  // not before the tick (zero-order hold, PROTOCOL §6)
+  const HostFrame t1 = last_tlm(tick());
+  EXPECT_EQ(hal.pwm_out, 100);
+  EXPECT_EQ(t1.tlm.pwm_applied, 0);  // the interval that just ended had 0
+  EXPECT_EQ(t1.tlm.encoder_counts, 424);
+  EXPECT_EQ(t1.tlm.t_us, hal.now_us);
+  EXPECT_EQ(t1.tlm.last_cmd_seq, static_cast<std::uint16_t>(seq - 1));
+  const HostFrame t2 = last_tlm(tick());
+  EXPECT_EQ(t2.tlm.pwm_applied, 100);
+  EXPECT_EQ(t2.tlm.applied_answers_seq, t0.seq);
+  EXPECT_EQ(t2.tlm.flags, rfpt_fw::tlm_flag::kCmdValid);
+  EXPECT_EQ(t2.tlm.state, 1u);
+}
+
+TEST_F(FirmwareTest, ClampEveryWireValue) {
+  // NaN is not representable: the command is an integer type on the wire, and every one of its
+  // 65536 bit patterns drives the bridge within +-255 (PROTOCOL §4.1).
+  static_assert(std::is_integral<decltype(rfpt_fw::CmdPayload::pwm)>::value, "integer on the wire");
+  static_assert(sizeof(rfpt_fw::CmdPayload::pwm) == 2, "i16");
+  handshake_and_arm();
+  for (int v = -32768; v <= 32767; ++v) {
+    send(cmd(v));
+    hal.now_us += 1000;
+    fw.tick();
+    hal.tx.clear();
+    const int want = v > 255 ? 255 : (v < -255 ? -255 : v);
+    ASSERT_EQ(hal.pwm_out, want) << v;
+  }
+  send(cmd(-300));
+  tick();
+  const HostFrame t = last_tlm(tick());
+  EXPECT_EQ(t.tlm.pwm_applied, -255);
+  EXPECT_EQ(t.tlm.flags, rfpt_fw::tlm_flag::kCmdValid | rfpt_fw::tlm_flag::kPwmClamped);
+}
+
+TEST_F(FirmwareTest, WatchdogZeroWithin100msPlusOneTickAndLatched) {
+  handshake_and_arm();
+  for (int i = 0; i < 50; ++i) {
+    send(cmd(120));
+    tick();
+  }
+  ASSERT_EQ(hal.pwm_out, 120);
+  // the last command arrives mid-interval
+  hal.now_us += 400;
+  send(cmd(120));
+  const std::uint32_t t_cmd = hal.now_us;
+  hal.now_us -= 400;
+  std::uint32_t zero_at = 0;
+  for (int i = 0; i < 300; ++i) {
+    tick();
+    if (zero_at == 0 && hal.pwm_out == 0) zero_at = hal.now_us;
+    if (hal.now_us - t_cmd < 100000) {
+      ASSERT_EQ(hal.pwm_out, 120) << "cut early";
+    }
+  }
+  ASSERT_NE(zero_at, 0u);
+  EXPECT_LE(zero_at - t_cmd, 100000u + 1000u);
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_TRUE(fw.faults() & fault::kWatchdog);
+  // latched: commands, DISARM and HELLO do not clear it
+  for (int i = 0; i < 1000; ++i) {
+    send(cmd(50));
+    const auto fs = tick();
+    ASSERT_EQ(hal.pwm_out, 0);
+    ASSERT_EQ(last_tlm(fs).tlm.state, static_cast<std::uint8_t>(McuState::kFault));
+    ASSERT_EQ(last_tlm(fs).tlm.pwm_applied, 0);
+  }
+  send(disarm());
+  send(hello());
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_GT(fw.stats().cmds_ignored, 999u);
+  // only ARM clears it
+  send(arm());
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  EXPECT_EQ(fw.faults(), 0u);
+  EXPECT_EQ(hal.pwm_out, 0);  // no stale command after ARM
+  send(cmd(33));
+  tick();
+  EXPECT_EQ(hal.pwm_out, 33);
+}
+
+TEST_F(FirmwareTest, WatchdogAfterArmWithoutCommand) {
+  handshake_and_arm();
+  int ticks = 0;
+  while (fw.state() == McuState::kArmed && ticks < 500) {
+    tick();
+    ++ticks;
+  }
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_LE(ticks, 101);
+  EXPECT_GE(ticks, 99);
+}
+
+TEST_F(FirmwareTest, WatchdogAcrossMicrosWrap) {
+  hal.now_us = 0xFFFFFFFFu - 30000u;
+  handshake_and_arm();
+  for (int i = 0; i < 60; ++i) {  // crosses the 2^32 wrap while commanded
+    send(cmd(10));
+    tick();
+  }
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  EXPECT_EQ(hal.pwm_out, 10);
+  EXPECT_EQ(fw.faults() & fault::kTickOverrun, 0u);
+  int ticks = 0;
+  while (fw.state() == McuState::kArmed && ticks < 500) {
+    tick();
+    ++ticks;
+  }
+  // the last CMD was received at the clock of the tick before the last one: 100 ms after it is
+  // the 99th tick from here
+  EXPECT_EQ(ticks, 99);
+}
+
+TEST_F(FirmwareTest, DisarmCutsOutputImmediately) {
+  handshake_and_arm();
+  send(cmd(200));
+  tick();
+  ASSERT_EQ(hal.pwm_out, 200);
+  send(disarm());
+  EXPECT_EQ(hal.pwm_out, 0);  // before the next tick
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  send(cmd(200));
+  tick();
+  EXPECT_EQ(hal.pwm_out, 0);
+  EXPECT_EQ(fw.faults(), 0u);
+}
+
+TEST_F(FirmwareTest, ArmWhileArmedIsNoOp) {
+  handshake_and_arm();
+  send(cmd(40));
+  tick();
+  send(arm());
+  tick();
+  EXPECT_EQ(hal.pwm_out, 40);  // not reset
+}
+
+TEST_F(FirmwareTest, DtrDropDisarmsAndDropsSession) {
+  handshake_and_arm();
+  send(cmd(-90));
+  tick();
+  ASSERT_EQ(hal.pwm_out, -90);
+  hal.connected = false;
+  tick();
+  EXPECT_EQ(hal.pwm_out, 0);
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_EQ(fw.session(), 0u);
+  EXPECT_TRUE(fw.faults() & fault::kHostLinkLost);
+  EXPECT_TRUE(tick().empty());  // silent while disconnected
+  hal.connected = true;
+  send(cmd(-90));  // old session: no session any more
+  tick();
+  EXPECT_EQ(fw.stats().no_session, 1u);
+  EXPECT_EQ(hal.pwm_out, 0);
+  session = 0x3333;  // new connection
+  send(hello());
+  send(arm());
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  EXPECT_EQ(fw.faults(), 0u);
+}
+
+TEST_F(FirmwareTest, DtrDropArmRefusedWhileDisconnected) {
+  send(hello());
+  tick();
+  hal.connected = false;
+  send(arm());
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_EQ(fw.stats().arms_refused, 1u);
+}
+
+TEST_F(FirmwareTest, DtrDropKeepsFaultLatched) {
+  handshake_and_arm();
+  for (int i = 0; i < 120; ++i) tick();
+  ASSERT_EQ(fw.state(), McuState::kFault);
+  hal.connected = false;
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_TRUE(fw.faults() & fault::kWatchdog);
+  EXPECT_TRUE(fw.faults() & fault::kHostLinkLost);
+}
+
+TEST_F(FirmwareTest, OldSessionFramesRejected) {
+  session = 0x1000;
+  send(hello());
+  const std::uint16_t old_session = session;
+  session = 0x1001;  // host restarted: new session
+  send(hello());
+  send(arm());
+  tick();
+  ASSERT_EQ(fw.state(), McuState::kArmed);
+  session = old_session;  // stale bytes of the previous connection
+  send(cmd(99));
+  send(disarm());
+  tick();
+  EXPECT_EQ(fw.stats().wrong_session, 2u);
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  EXPECT_EQ(hal.pwm_out, 0);
+}
+
+TEST_F(FirmwareTest, NonHelloBeforeSessionRejected) {
+  send(arm());
+  send(cmd(10));
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_EQ(fw.stats().no_session, 2u);
+  session = 0;  // HELLO with session 0 is refused
+  send(hello());
+  EXPECT_EQ(fw.session(), 0u);
+  EXPECT_EQ(fw.stats().no_session, 3u);
+}
+
+TEST_F(FirmwareTest, DuplicatesAndReorderedRejected) {
+  handshake_and_arm();
+  const Bytes a = cmd(11);
+  const Bytes b = cmd(22);
+  const Bytes c = cmd(33);
+  send(a);
+  send(a);  // duplicate
+  tick();
+  EXPECT_EQ(hal.pwm_out, 11);
+  send(c);
+  send(b);  // reordered: older than c
+  tick();
+  EXPECT_EQ(hal.pwm_out, 33);
+  EXPECT_EQ(fw.stats().duplicates, 1u);
+  EXPECT_EQ(fw.stats().old_seq, 1u);
+  EXPECT_EQ(fw.stats().seq_gaps, 1u);  // b was "lost" when c arrived
+  const HostFrame t = last_tlm(tick());
+  EXPECT_EQ(t.tlm.seq_rejects, 2u);
+}
+
+TEST_F(FirmwareTest, SequenceWrapAccepted) {
+  seq = 65534;
+  send(hello());  // 65534
+  send(arm());    // 65535
+  send(cmd(7));   // 0
+  tick();
+  EXPECT_EQ(hal.pwm_out, 7);
+  send(cmd(8));  // 1
+  tick();
+  EXPECT_EQ(hal.pwm_out, 8);
+  EXPECT_EQ(fw.stats().seq_rejects(), 0u);
+}
+
+TEST_F(FirmwareTest, DuplicateHelloIgnoredNewHelloDisarms) {
+  const Bytes h = hello();
+  send(h);
+  send(h);
+  EXPECT_EQ(fw.stats().duplicates, 1u);
+  send(arm());
+  send(cmd(70));
+  tick();
+  ASSERT_EQ(hal.pwm_out, 70);
+  send(hello());  // re-handshake in the same session: ARMED -> DISARMED
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_EQ(hal.pwm_out, 0);
+  const auto fs = tick();
+  EXPECT_EQ(fs[0].type, FrameType::kHelloAck);
+}
+
+TEST_F(FirmwareTest, RxStormWhileArmedFaults) {
+  handshake_and_arm();
+  send(cmd(50));
+  tick();
+  Bytes bad = cmd(50);
+  bad[2] = static_cast<std::uint8_t>(bad[2] ^ 0x40);  // CRC error
+  for (int i = 0; i < 19; ++i) send(bad);
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  send(bad);
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_TRUE(fw.faults() & fault::kRxStorm);
+  EXPECT_EQ(hal.pwm_out, 0);
+}
+
+TEST_F(FirmwareTest, BadFramesSpreadOutAreNoStorm) {
+  handshake_and_arm();
+  Bytes bad(10, 0x55);
+  bad.push_back(0);
+  for (int i = 0; i < 500; ++i) {  // 1 bad frame per 10 ms = 10 per window
+    send(cmd(5));
+    if (i % 10 == 0) send(bad);
+    tick();
+  }
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  EXPECT_EQ(fw.stats().frame_errors(), 50u);
+}
+
+TEST_F(FirmwareTest, GarbageWhileDisarmedThenHelloAccepted) {
+  rfpt_test::Rng rng(99);
+  Bytes g(65536);
+  for (auto& b : g) b = rng.byte();
+  send(g);
+  EXPECT_EQ(fw.state(), McuState::kDisarmed);
+  EXPECT_GT(fw.stats().crc_errors + fw.stats().frame_errors(), 100u);
+  EXPECT_EQ(fw.stats().rx_ok, 0u);
+  send(Bytes{0x00});
+  send(hello(5));
+  const auto fs = tick();
+  ASSERT_FALSE(fs.empty());
+  EXPECT_EQ(fs[0].type, FrameType::kHelloAck);
+  EXPECT_EQ(fs[0].ack.nonce, 5u);
+}
+
+TEST_F(FirmwareTest, EncoderJumpFaults) {
+  handshake_and_arm();
+  send(cmd(10));
+  hal.encoder = 100;
+  tick();
+  send(cmd(10));
+  hal.encoder = 1100;  // +1000: at the limit, accepted
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+  send(cmd(10));
+  hal.encoder = 2101;  // +1001
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kFault);
+  EXPECT_TRUE(fw.faults() & fault::kEncoderJump);
+  EXPECT_EQ(hal.pwm_out, 0);
+}
+
+TEST_F(FirmwareTest, EncoderWrapIsNoJump) {
+  hal.encoder = INT32_MAX - 2;
+  handshake_and_arm();
+  send(cmd(1));
+  hal.encoder = INT32_MIN + 2;  // +5 through the i32 wrap
+  tick();
+  EXPECT_EQ(fw.state(), McuState::kArmed);
+}
+
+TEST_F(FirmwareTest, PingEchoedAsPong) {
+  send(hello());
+  tick();
+  std::uint8_t data[rfpt_fw::kMaxPayloadSize];
+  for (std::size_t i = 0; i < sizeof data; ++i) data[i] = static_cast<std::uint8_t>(i);
+  send(frame(FrameType::kPing, data, sizeof data));
+  const auto fs = tick();
+  ASSERT_EQ(fs.size(), 2u);
+  EXPECT_EQ(fs[0].type, FrameType::kPong);
+  EXPECT_EQ(fs[0].data, Bytes(data, data + sizeof data));
+}
+
+TEST_F(FirmwareTest, TelemetryCountersAndTickOverrun) {
+  send(hello());
+  tick();
+  Bytes bad(12, 0x33);
+  bad.push_back(0);
+  send(bad);  // COBS error
+  Bytes crc = cmd(1);
+  crc[3] = static_cast<std::uint8_t>(crc[3] ^ 1);  // session byte: CRC error
+  send(crc);
+  const HostFrame t = last_tlm(tick());
+  EXPECT_EQ(t.tlm.crc_errors, 1u);
+  EXPECT_EQ(t.tlm.frame_errors, 1u);
+  EXPECT_EQ(t.tlm.rx_ok, 1u);
+  EXPECT_EQ(t.tlm.fault_bits, 0u);
+  hal.now_us += 5000;  // a late tick
+  const HostFrame t2 = last_tlm(tick());
+  EXPECT_TRUE(t2.tlm.fault_bits & fault::kTickOverrun);
+  EXPECT_EQ(t2.tlm.state, 0u);  // informational only
+}
+
+TEST(FirmwareTx, OverrunFlaggedNotBlocking) {
+  rfpt_fw::HostHal hal(100);  // room for two TLM frames
+  rfpt_fw::Firmware fw(hal);
+  fw.begin();
+  hal.connected = true;
+  for (int i = 0; i < 5; ++i) {
+    hal.now_us += 1000;
+    fw.tick();
+  }
+  EXPECT_EQ(fw.stats().tx_frames, 2u);
+  EXPECT_EQ(fw.stats().tx_dropped, 3u);
+  EXPECT_TRUE(fw.faults() & fault::kTxOverrun);
+  std::size_t bad = 0;
+  const auto fs = rfpt_test::decode_tx(hal.tx, &bad);
+  EXPECT_EQ(fs.size(), 2u);  // whole frames only
+  EXPECT_EQ(bad, 0u);
+}
