@@ -16,6 +16,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
 option(RFPT_SANITIZE "Build the test binaries with -fsanitize=address,undefined" ON)
 option(RFPT_WERROR "Treat warnings in the core as errors" ON)
+option(RFPT_FORCE_MINI_GTEST "Use tests/mini_gtest.hpp even if GoogleTest is installed" OFF)
 
 set(RFPT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion
     -Wnon-virtual-dtor -Wold-style-cast -Wcast-align -Wnull-dereference)
@@ -65,7 +66,9 @@ enable_testing()
 set(RFPT_VECTORS ${CMAKE_CURRENT_SOURCE_DIR}/../test/vectors/frames.json)
 set(TEST_SOURCES tests/test_codec.cpp tests/test_vectors.cpp tests/test_firmware.cpp)
 
-find_package(GTest QUIET)
+if(NOT RFPT_FORCE_MINI_GTEST)
+  find_package(GTest QUIET)
+endif()
 if(GTest_FOUND)
   add_executable(fw_tests ${TEST_SOURCES})
   target_link_libraries(fw_tests PRIVATE rfpt_fw_core_test GTest::gtest_main)

@@ -94,6 +94,21 @@ struct Trace {
   ~Trace() { traces().pop_back(); }
 };
 
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wsign-compare"  // as GoogleTest: EXPECT_EQ(int, 1u) is fine
+#define MINI_GTEST_OP(name, op) \
+  struct name {                 \
+    template <class A, class B> \
+    bool operator()(const A& a, const B& b) const { return a op b; } \
+  };
+MINI_GTEST_OP(Eq, ==)
+MINI_GTEST_OP(Ne, !=)
+MINI_GTEST_OP(Le, <=)
+MINI_GTEST_OP(Lt, <)
+MINI_GTEST_OP(Ge, >=)
+MINI_GTEST_OP(Gt, >)
+#undef MINI_GTEST_OP
+
 template <class A, class B, class Op>
 std::pair<bool, std::string> cmp(const A& a, const B& b, Op op, const char* ea, const char* eb,
                                  const char* sym) {
@@ -101,6 +116,7 @@ std::pair<bool, std::string> cmp(const A& a, const B& b, Op op, const char* ea, 
   return {false, std::string("Expected: ") + ea + " " + sym + " " + eb + "\n  Actual: " + show(a) +
                      " vs " + show(b)};
 }
+#pragma GCC diagnostic pop
 
 inline int run_all() {
   int failed_tests = 0;
@@ -145,24 +161,23 @@ inline int run_all() {
   std::pair<bool, std::string>(static_cast<bool>(cond) == (want),                          \
                                std::string("Value of: ") + text + "\n  Expected: " + (want ? "true" : "false"))
 
-#define MINI_OP(op) [](const auto& x, const auto& y) { return x op y; }
 #define EXPECT_TRUE(c) MINI_GTEST_CHECK(MINI_GTEST_BOOL(c, true, #c), )
 #define EXPECT_FALSE(c) MINI_GTEST_CHECK(MINI_GTEST_BOOL(c, false, #c), )
 #define ASSERT_TRUE(c) MINI_GTEST_CHECK(MINI_GTEST_BOOL(c, true, #c), return)
 #define ASSERT_FALSE(c) MINI_GTEST_CHECK(MINI_GTEST_BOOL(c, false, #c), return)
-#define MINI_CMP(a, b, op, fail) \
-  MINI_GTEST_CHECK(::mini_gtest::cmp((a), (b), MINI_OP(op), #a, #b, #op), fail)
-#define EXPECT_EQ(a, b) MINI_CMP(a, b, ==, )
-#define EXPECT_NE(a, b) MINI_CMP(a, b, !=, )
-#define EXPECT_LE(a, b) MINI_CMP(a, b, <=, )
-#define EXPECT_LT(a, b) MINI_CMP(a, b, <, )
-#define EXPECT_GE(a, b) MINI_CMP(a, b, >=, )
-#define EXPECT_GT(a, b) MINI_CMP(a, b, >, )
-#define ASSERT_EQ(a, b) MINI_CMP(a, b, ==, return)
-#define ASSERT_NE(a, b) MINI_CMP(a, b, !=, return)
-#define ASSERT_LE(a, b) MINI_CMP(a, b, <=, return)
-#define ASSERT_GE(a, b) MINI_CMP(a, b, >=, return)
-#define ASSERT_GT(a, b) MINI_CMP(a, b, >, return)
+#define MINI_CMP(a, b, op, sym, fail) \
+  MINI_GTEST_CHECK(::mini_gtest::cmp((a), (b), ::mini_gtest::op{}, #a, #b, sym), fail)
+#define EXPECT_EQ(a, b) MINI_CMP(a, b, Eq, "==", )
+#define EXPECT_NE(a, b) MINI_CMP(a, b, Ne, "!=", )
+#define EXPECT_LE(a, b) MINI_CMP(a, b, Le, "<=", )
+#define EXPECT_LT(a, b) MINI_CMP(a, b, Lt, "<", )
+#define EXPECT_GE(a, b) MINI_CMP(a, b, Ge, ">=", )
+#define EXPECT_GT(a, b) MINI_CMP(a, b, Gt, ">", )
+#define ASSERT_EQ(a, b) MINI_CMP(a, b, Eq, "==", return)
+#define ASSERT_NE(a, b) MINI_CMP(a, b, Ne, "!=", return)
+#define ASSERT_LE(a, b) MINI_CMP(a, b, Le, "<=", return)
+#define ASSERT_GE(a, b) MINI_CMP(a, b, Ge, ">=", return)
+#define ASSERT_GT(a, b) MINI_CMP(a, b, Gt, ">", return)
 #define ADD_FAILURE() ::mini_gtest::Failure{__FILE__, __LINE__, "Failed"} = ::mini_gtest::Message()
 #define MINI_GTEST_CAT2(a, b) a##b
 #define MINI_GTEST_CAT(a, b) MINI_GTEST_CAT2(a, b)

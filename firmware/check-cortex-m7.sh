@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Optional check: compile the firmware core (not the sketch: no Teensy core here) for the
+# Teensy 4.0 CPU (i.MX RT1062, Cortex-M7, FPv5 double precision) with the flags Teensyduino uses,
+# warnings as errors, no exceptions/RTTI; link it into a stub program to prove it needs no
+# runtime support beyond newlib; print code size and the worst stack frame.
+#   needs: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
+#   usage: firmware/check-cortex-m7.sh [--install]
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+out="$here/../build/firmware-m7"
+cxx=arm-none-eabi-g++
+if ! command -v "$cxx" >/dev/null 2>&1; then
+  if [ "${1:-}" = "--install" ]; then
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -q gcc-arm-none-eabi libnewlib-arm-none-eabi \
+      libstdc++-arm-none-eabi-newlib >/dev/null
+  else
+    echo "check-cortex-m7: $cxx not found (run with --install, or apt-get install gcc-arm-none-eabi" \
+         "libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib)" >&2
+    exit 2
+  fi
+fi
+mkdir -p "$out"
+flags=(-std=gnu++17 -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16 -O2
+       -ffunction-sections -fdata-sections -fno-exceptions -fno-rtti -fno-threadsafe-statics
+       -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion -Wold-style-cast
+       -Wdouble-promotion -Werror -fstack-usage -I "$here/rfpt_fw_core/src")
+objs=()
+for src in "$here"/rfpt_fw_core/src/rfpt_fw/*.cpp; do
+  obj="$out/$(basename "${src%.cpp}").o"
+  (cd "$out" && "$cxx" "${flags[@]}" -c "$src" -o "$obj")
+  objs+=("$obj")
+done
+# Stub board: proves the core links with newlib alone (no exceptions, no heap, no RTTI).
+cat > "$out/stub_main.cpp" <<'CPP'
+#include "rfpt_fw_core.h"
+namespace {
+struct StubHal final : rfpt_fw::Hal {
+  volatile std::uint32_t t = 0;
+  volatile std::int32_t enc = 0;
+  volatile std::int16_t pwm = 0;
+  std::uint32_t micros() override { return t; }
+  std::int32_t encoder_counts() override { return enc; }
+  void set_pwm(std::int16_t p) override { pwm = p; }
+  bool host_connected() override { return true; }
+  std::size_t write(const std::uint8_t*, std::size_t n) override { return n; }
+};
+StubHal hal;
+rfpt_fw::Firmware fw(hal);
+}  // namespace
+int main() {
+  fw.begin();
+  const std::uint8_t rx[] = {0x00, 0x01};
+  fw.on_rx(rx, sizeof rx);
+  for (;;) { hal.t = hal.t + 1000u; fw.tick(); }
+}
+CPP
+(cd "$out" && "$cxx" "${flags[@]}" -c stub_main.cpp -o stub_main.o)
+"$cxx" -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16 -specs=nano.specs -specs=nosys.specs \
+  -Wl,--gc-sections "$out/stub_main.o" "${objs[@]}" -o "$out/stub.elf"
+echo "check-cortex-m7: core compiled and linked for cortex-m7/fpv5-d16 ($("$cxx" -dumpversion))"
+arm-none-eabi-size "${objs[@]}" | sed 's/^/  /'
+echo "  stub.elf (core + newlib-nano startup):"
+arm-none-eabi-size "$out/stub.elf" | sed 's/^/  /'
+echo "  largest stack frames:"
+cat "$out"/*.su | sort -t$'\t' -k2 -n -r | head -5 | sed 's/^/    /'

@@ -1,0 +1,70 @@
+// RFPT testbench motor firmware for Teensy 4.0 (Teensyduino). Protocol: docs/PROTOCOL.md.
+//
+// All logic (codec, state machine, watchdog, control tick) lives in the hardware-independent core
+// library firmware/rfpt_fw_core, the same code that is built and tested on the host; this sketch
+// only provides TeensyHal and the scheduling:
+//   - IntervalTimer ISR at 1 kHz: Firmware::tick() (encoder sample, watchdog, PWM, TLM into a ring)
+//   - loop(): USB serial RX -> Firmware::on_rx() (with the tick masked), TX ring -> USB serial.
+// Build: see firmware/README.md (needs the Teensy core + Encoder library; not buildable here).
+#include <Arduino.h>
+#include <Encoder.h>
+#include <IntervalTimer.h>
+
+#include <rfpt_fw_core.h>
+
+#include "teensy_hal.h"
+
+namespace {
+
+rfpt_teensy::TeensyHal g_hal;
+rfpt_fw::Firmware g_fw(g_hal);  // default Config: PROTOCOL §7 values
+IntervalTimer g_tick_timer;
+
+void tick_isr() { g_fw.tick(); }  // PROTOCOL §6, 1 kHz
+
+void update_led() {
+  // ARMED: on; FAULT: 4 Hz blink; DISARMED: 1 Hz short blip.
+  const uint32_t ms = millis();
+  bool on = false;
+  noInterrupts();
+  const rfpt_fw::McuState st = g_fw.state();
+  interrupts();
+  switch (st) {
+    case rfpt_fw::McuState::kArmed: on = true; break;
+    case rfpt_fw::McuState::kFault: on = (ms / 125u) & 1u; break;
+    case rfpt_fw::McuState::kDisarmed: on = (ms % 1000u) < 50u; break;
+  }
+  digitalWriteFast(rfpt_teensy::pins::kLed, on ? HIGH : LOW);
+}
+
+}  // namespace
+
+void setup() {
+  // Outputs LOW before anything else (PROTOCOL §6). Pull-downs on the H-bridge inputs keep the
+  // motor off during reset, before this line runs (firmware/README.md, wiring).
+  g_hal.begin_outputs_low();
+  g_fw.begin();
+  pinMode(rfpt_teensy::pins::kLed, OUTPUT);
+  Serial.begin(115200);  // USB CDC: the rate is ignored; do not wait for the host
+  g_hal.begin_encoder();
+  g_tick_timer.priority(128);
+  g_tick_timer.begin(tick_isr, rfpt_fw::Config{}.tick_period_us);
+}
+
+void loop() {
+  // RX: feed received bytes to the core in small chunks, each with the tick ISR masked
+  // (the core is not re-entrant; a 64-byte chunk takes a few microseconds).
+  uint8_t buf[64];
+  int avail = Serial.available();
+  while (avail > 0) {
+    const int n = Serial.readBytes(reinterpret_cast<char*>(buf), avail < 64 ? avail : 64);
+    if (n <= 0) break;
+    noInterrupts();
+    g_fw.on_rx(buf, static_cast<size_t>(n));
+    interrupts();
+    avail = Serial.available();
+  }
+  // TX: drain what the ticks queued, never blocking.
+  g_hal.service_tx();
+  update_led();
+}
