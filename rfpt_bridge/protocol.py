@@ -34,7 +34,7 @@ import sys
 import time
 import zlib
 from dataclasses import dataclass
-from typing import ClassVar, Dict, List, Optional, Tuple, Type, Union
+from typing import ClassVar, Dict, List, Optional, Tuple, Type
 
 __all__ = [
     'PROTOCOL_VERSION', 'HEADER_SIZE', 'CRC_SIZE', 'MIN_FRAME_SIZE', 'MAX_FRAME_SIZE',
@@ -241,7 +241,8 @@ def _as_int(name: str, value: object) -> int:
     try:
         return operator.index(value)  # int, numpy integers
     except TypeError:
-        raise ValueError(f'{name} must be an integer, got {type(value).__name__} {value!r}') from None
+        raise ValueError(
+            f'{name} must be an integer, got {type(value).__name__} {value!r}') from None
 
 
 def _check_range(name: str, value: int, lo: int, hi: int) -> int:
@@ -356,7 +357,8 @@ class Frame:
         """
         if cls._PAYLOAD is None:
             if payload:
-                raise FrameError('length', f'{cls.TYPE.name} carries no payload, got {len(payload)} B')
+                raise FrameError(
+                    'length', f'{cls.TYPE.name} carries no payload, got {len(payload)} B')
             return cls(session, seq)
         if len(payload) != cls._PAYLOAD.size:
             raise FrameError('length', f'{cls.TYPE.name} payload is {cls._PAYLOAD.size} B, '
@@ -390,7 +392,8 @@ class _DataFrame(Frame):
     @classmethod
     def from_payload(cls, session: int, seq: int, payload: bytes) -> 'Frame':
         if len(payload) > MAX_PAYLOAD_SIZE:
-            raise FrameError('length', f'{cls.TYPE.name} payload {len(payload)} B > {MAX_PAYLOAD_SIZE} B')
+            raise FrameError(
+                'length', f'{cls.TYPE.name} payload {len(payload)} B > {MAX_PAYLOAD_SIZE} B')
         return cls(session, seq, bytes(payload))
 
     def fields_dict(self) -> Dict[str, object]:
@@ -445,7 +448,8 @@ class Cmd(Frame):
     answers_seq: int = 0
     TYPE: ClassVar[FrameType] = FrameType.CMD
     _PAYLOAD: ClassVar[Optional[struct.Struct]] = struct.Struct('<hH')
-    _FIELDS: ClassVar[Tuple[Tuple[str, str, int], ...]] = (('pwm', 'i', 16), ('answers_seq', 'u', 16))
+    _FIELDS: ClassVar[Tuple[Tuple[str, str, int], ...]] = (
+        ('pwm', 'i', 16), ('answers_seq', 'u', 16))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'pwm', _wire_pwm(self.pwm))  # PROTOCOL §10: before any encoding
@@ -1028,7 +1032,7 @@ def pwm_to_wire(value: float, pwm_max: int = PWM_MAX) -> int:
     return int(math.copysign(math.floor(abs(x) + 0.5), x))
 
 
-# ---- throughput benchmark (python -m rfpt_bridge.protocol bench N) --------------------------------
+# ---- throughput benchmark (python -m rfpt_bridge.protocol bench N) ------------------------------
 def _random_frame(rng: random.Random) -> Frame:
     kind = rng.randrange(8)
     s, q = rng.randrange(1, 1 << 16), rng.randrange(1 << 16)
