@@ -48,3 +48,12 @@ controller:
     max_abs_position_rad: 1000.0
     # A filtered |q̈| above this is treated as corrupt (command 0, controller state kept) [rad/s^2]; float in (0.0, 1000000000000.0]
     max_abs_acceleration_rad_s2: 100000.0
+    # --- Controller node wiring (rfpt_controller.controller_node)
+    # No joint state for this long: publish PWM 0 once and report WARN (the plant side holds 0 on its own timeout too) [s]; float in (0.0, 10.0]
+    joint_state_timeout_s: 0.05
+    # Period of /diagnostics [s]; float in [0.01, 60.0]
+    diagnostics_period_s: 0.5
+    # Publish reference and labelled internals each step; true or false
+    publish_internals: true
+    # Joint name in joint_states and command messages; any string
+    joint_name: 'motor'

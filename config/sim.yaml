@@ -50,3 +50,18 @@ sim:
     initial_position_rad: 12.566370614359172
     # Shaft velocity at t = 0 [rad/s]; float in [-1000.0, 1000.0]
     initial_velocity_rad_s: 0.0
+    # --- Simulator node (rfpt_sim.sim_node)
+    # 'lockstep': steps when the command for the current step arrived, publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock; one of 'lockstep', 'realtime'
+    mode: 'lockstep'
+    # Stop (and exit) after this much simulated time; 0 runs forever [s]; float in [0.0, 10000000.0]
+    duration_s: 0.0
+    # Realtime: no fresh command for this long → PWM 0 (as the MCU watchdog) [s]; float in (0.0, 10.0]
+    command_timeout_s: 0.1
+    # Lockstep: re-publish the joint state if its command has not arrived after this long (best-effort loss) [s]; float in [0.001, 10.0]
+    lockstep_retry_s: 0.05
+    # Give up if no controller answers within this long [s]; float in [0.1, 3600.0]
+    start_timeout_s: 30.0
+    # Joint name in joint_states; any string
+    joint_name: 'motor'
+    # Write a JSON summary (steps, misses, latency) here at exit; empty: none; any string
+    summary_file: ''

@@ -69,3 +69,13 @@ CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
     P('max_abs_acceleration_rad_s2', float, 1e5, 'rad/s^2', 'A filtered |q̈| above this is treated as '
       'corrupt (command 0, controller state kept)', min=0.0, max=1e12, exclusive_min=True),
 ], checks=(_check_schedule, _check_nyquist))
+
+
+#: Node-level parameters of the controller node (ROS wiring, not the paper's algorithm).
+CONTROLLER_NODE_PARAMS = ParamTable('Controller node wiring (rfpt_controller.controller_node)', [
+    P('joint_state_timeout_s', float, 0.05, 's', 'No joint state for this long: publish PWM 0 once and '
+      'report WARN (the plant side holds 0 on its own timeout too)', min=0.0, max=10.0, exclusive_min=True),
+    P('diagnostics_period_s', float, 0.5, 's', 'Period of /diagnostics', min=0.01, max=60.0),
+    P('publish_internals', bool, True, '', 'Publish reference and labelled internals each step'),
+    P('joint_name', str, 'motor', '', 'Joint name in joint_states and command messages'),
+])

@@ -66,6 +66,8 @@ class ParamSpec:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.type is bool:
             return 'true or false'
+        if self.type is str:
+            return 'any string'
         lo = '-inf' if self.min is None else repr(self.min)
         hi = 'inf' if self.max is None else repr(self.max)
         left = '(' if (self.exclusive_min or self.min is None) else '['

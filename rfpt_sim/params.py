@@ -67,6 +67,23 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
 ], checks=(_check_dead_zone, _check_friction))
 
 
+#: Node-level parameters of the simulator node.
+SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
+    P('mode', str, 'lockstep', '', "'lockstep': steps when the command for the current step arrived, "
+      "publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock", choices=('lockstep', 'realtime')),
+    P('duration_s', float, 0.0, 's', 'Stop (and exit) after this much simulated time; 0 runs forever',
+      min=0.0, max=1e7),
+    P('command_timeout_s', float, 0.1, 's', 'Realtime: no fresh command for this long → PWM 0 '
+      '(as the MCU watchdog)', min=0.0, max=10.0, exclusive_min=True),
+    P('lockstep_retry_s', float, 0.05, 's', 'Lockstep: re-publish the joint state if its command has not '
+      'arrived after this long (best-effort loss)', min=0.001, max=10.0),
+    P('start_timeout_s', float, 30.0, 's', 'Give up if no controller answers within this long', min=0.1,
+      max=3600.0),
+    P('joint_name', str, 'motor', '', 'Joint name in joint_states'),
+    P('summary_file', str, '', '', 'Write a JSON summary (steps, misses, latency) here at exit; empty: none'),
+])
+
+
 def main(args=None) -> int:
     """Write ``config/controller.yaml``, ``config/sim.yaml`` and ``docs/PARAMETERS.md``."""
     from rfpt_controller.params import CONTROLLER_PARAMS
@@ -89,19 +106,28 @@ def main(args=None) -> int:
     return 0
 
 
+def _node_section(table: ParamTable) -> str:
+    """The node-level parameters appended to a node's ros__parameters block."""
+    body = to_ros_params_yaml('x', table).split('  ros__parameters:\n', 1)[1]
+    return f"    # --- {table.title}\n" + body
+
+
 def generated_files() -> dict:
     """Relative path → content of every file generated from the parameter specs."""
-    from rfpt_controller.params import CONTROLLER_PARAMS
+    from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
     doc = ['# Parameters', '',
            'Generated from the parameter specs (`python -m rfpt_sim.params --write-config`). '
            'Each parameter is declared once; the ROS descriptors, `config/*.yaml`, the `--set` '
            'option of the tools and this page all come from that declaration.', '',
            '## Controller node (`controller`)', '', markdown_table(CONTROLLER_PARAMS),
-           '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS)]
+           'Node wiring:', '', markdown_table(CONTROLLER_NODE_PARAMS),
+           '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS),
+           'Node wiring:', '', markdown_table(SIM_NODE_PARAMS)]
     return {
-        'config/controller.yaml': to_ros_params_yaml('controller', CONTROLLER_PARAMS),
-        'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS),
+        'config/controller.yaml': (to_ros_params_yaml('controller', CONTROLLER_PARAMS)
+                                   + _node_section(CONTROLLER_NODE_PARAMS)),
+        'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS) + _node_section(SIM_NODE_PARAMS),
         'docs/PARAMETERS.md': '\n'.join(doc),
     }
 

@@ -20,9 +20,15 @@ def test_config_yaml_round_trips_to_defaults():
     import pathlib
 
     root = pathlib.Path(__file__).resolve().parents[1]
-    for node, table in (('controller', CONTROLLER_PARAMS), ('sim', PLANT_PARAMS)):
+    from rfpt_controller.params import CONTROLLER_NODE_PARAMS
+    from rfpt_sim.params import SIM_NODE_PARAMS
+
+    for node, tables in (('controller', (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)),
+                         ('sim', (PLANT_PARAMS, SIM_NODE_PARAMS))):
         vals = load_ros_params_yaml(str(root / 'config' / f'{node}.yaml'), [node])
-        assert table.validate(vals) == table.defaults()
+        assert set(vals) == {n for t in tables for n in t.names()}
+        for table in tables:
+            assert table.validate({k: v for k, v in vals.items() if k in table}) == table.defaults()
 
 
 def test_paper_defaults():

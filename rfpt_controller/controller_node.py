@@ -1,0 +1,262 @@
+"""ROS 2 controller node: one RFPT step (rfpt_controller.controller) per joint state.
+
+Topics (DESIGN.md §4; relative names, so they can be namespaced or remapped):
+
+- ``joint_states`` (sensor_msgs/JointState, in): position [rad]; effort = PWM applied during the
+  interval that just ended. Best effort, depth 1.
+- ``rfpt/command`` (sensor_msgs/JointState, out): effort = [pwm], header.stamp = the stamp of the
+  joint state it answers. Best effort, depth 1.
+- ``rfpt/reference`` and ``rfpt/internals`` (sensor_msgs/JointState, out): labelled values,
+  name[i] = label, position[i] = value. Reliable, deep history (recording).
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, out).
+
+Services: ``~/enable`` (std_srvs/SetBool), ``~/reset`` (std_srvs/Trigger).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from .controller import STATUS_BAD_MEASUREMENT, RfptController
+from .fast_loop_node import DirectSubscription
+from .node_params import StartupParamError, ValidatedParams, declare_tables
+from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+
+#: QoS of the 1 kHz loop topics: best effort, depth 1 (DESIGN.md §4).
+LOOP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+#: QoS of the recorded side topics: reliable with a deep history so a recorder loses nothing.
+RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+REFERENCE_LABELS = ['q_N_rad', 'qd_N_rad_s', 'qdd_N_rad_s2']
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time → integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ControllerNode(Node):
+    """Thin ROS wrapper around :class:`RfptController` (floats in, floats out)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
+        values = declare_tables(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS))
+        self.params = ValidatedParams(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS), values)
+        self.core = RfptController({k: values[k] for k in CONTROLLER_PARAMS.names()})
+        self.joint_name = values['joint_name']
+        self.publish_internals = values['publish_internals']
+        self.timeout_s = values['joint_state_timeout_s']
+
+        self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_QOS)
+        self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
+        self.internals_pub = self.create_publisher(JointState, 'rfpt/internals', RECORD_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.joint_state_sub = DirectSubscription(self, JointState, 'joint_states', LOOP_QOS)
+        self.lock = threading.Lock()  # core state: loop thread vs. services/timers on the executor
+        self.create_service(SetBool, '~/enable', self.enable_callback)
+        self.create_service(Trigger, '~/reset', self.reset_callback)
+        self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)
+        self.watchdog_timer = self.create_timer(min(0.01, self.timeout_s / 2), self.watchdog_callback)
+
+        # reused messages: labels are set once, only values change per step
+        self._cmd = JointState()
+        self._cmd.name = [self.joint_name]
+        self._ref = JointState()
+        self._ref.name = list(REFERENCE_LABELS)
+        self._int = JointState()
+        self._int.name = self.core.internal_labels()
+        self._t0_ns = None
+        self._last_stamp_ns = None
+        self._last_arrival = None
+        self._stale = False
+        self.counts = {'steps': 0, 'duplicates': 0, 'reordered': 0, 'bad_samples': 0, 'stale_events': 0,
+                       'malformed': 0}
+        self._last_status = 'ok'
+        self.get_logger().info(
+            f"RFPT controller up: s={values['steps']}, Λ={values['lambda_per_s']} 1/s, "
+            f"K_c={values['k_c']}, deformation from step {values['deformation_start_step']}, "
+            f"multi-step from {values['multistep_start_step']}")
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> None:
+        """Serve ``joint_states`` from this thread until shutdown (see fast_loop_node)."""
+        take = self.joint_state_sub.take
+        lock = self.lock
+        while rclpy.ok():
+            msg = take(0.05)
+            if msg is not None:
+                with lock:
+                    self.joint_state_callback(msg)
+
+    def joint_state_callback(self, msg: JointState) -> None:
+        """Compute and publish the command answering ``msg``."""
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        self._last_arrival = time.monotonic()
+        if self._stale:
+            self._stale = False
+            self.get_logger().info('joint states resumed')
+        last = self._last_stamp_ns
+        if last is not None:
+            if stamp_ns == last:
+                # a plant retrying a lost command: answer again, do not step twice
+                self.counts['duplicates'] += 1
+                self.command_pub.publish(self._cmd)
+                return
+            if stamp_ns < last:
+                self.counts['reordered'] += 1
+                return
+        self._last_stamp_ns = stamp_ns
+        if self._t0_ns is None:
+            self._t0_ns = stamp_ns
+        changes = self.params.take_pending()
+        if changes:
+            self._apply_changes(changes)
+        try:
+            q = msg.position[0]
+            applied = msg.effort[0] if len(msg.effort) else 0.0
+        except IndexError:
+            self.counts['malformed'] += 1
+            q, applied = math.nan, 0.0
+        core = self.core
+        pwm = core.step((stamp_ns - self._t0_ns) * 1e-9, q, applied)
+        cmd = self._cmd
+        cmd.header.stamp = msg.header.stamp
+        cmd.effort = [pwm]
+        self.command_pub.publish(cmd)
+        self.counts['steps'] += 1
+        if self.publish_internals:
+            self._ref.header.stamp = msg.header.stamp
+            self._ref.position = [core.q_n, core.qd_n, core.qdd_n]
+            self.reference_pub.publish(self._ref)
+            self._int.header.stamp = msg.header.stamp
+            self._int.position = core.internal_values()
+            self.internals_pub.publish(self._int)
+        if core.status != self._last_status:
+            if core.status == STATUS_BAD_MEASUREMENT:
+                self.get_logger().error(f'bad measurement (q={q!r}, applied={applied!r}): commanding 0')
+            self._last_status = core.status
+            self.diagnostics_callback()
+        if core.status == STATUS_BAD_MEASUREMENT:
+            self.counts['bad_samples'] += 1
+
+    def _apply_changes(self, changes: dict) -> None:
+        core_changes = {k: v for k, v in changes.items() if k in CONTROLLER_PARAMS}
+        if core_changes:
+            self.core.set_params(core_changes)
+            if 'steps' in core_changes:
+                self._int.name = self.core.internal_labels()
+        if 'publish_internals' in changes:
+            self.publish_internals = changes['publish_internals']
+        if 'joint_state_timeout_s' in changes:
+            self.timeout_s = changes['joint_state_timeout_s']
+        if 'joint_name' in changes:
+            self.joint_name = changes['joint_name']
+            self._cmd.name = [self.joint_name]
+        self.get_logger().info(f'applied parameter change at step {self.core.k}: {changes}')
+
+    def watchdog_callback(self) -> None:
+        """No joint state within the timeout: one PWM-0 command and a WARN."""
+        if self._last_arrival is None or self._stale:
+            return
+        with self.lock:
+            if time.monotonic() - self._last_arrival > self.timeout_s:
+                self._go_stale()
+
+    def _go_stale(self) -> None:
+        self._stale = True
+        self.counts['stale_events'] += 1
+        zero = JointState(name=[self.joint_name], effort=[0.0])  # _cmd stays the last real answer
+        zero.header.stamp = self.get_clock().now().to_msg()
+        self.command_pub.publish(zero)
+        self.get_logger().warning(f'no joint state for {self.timeout_s * 1e3:.0f} ms: commanded 0')
+        self.diagnostics_callback()
+
+    # ------------------------------------------------------------------ services and diagnostics
+    def enable_callback(self, request, response):
+        """``~/enable``: true runs the controller, false commands 0 (state kept)."""
+        with self.lock:
+            self.core.enabled = bool(request.data)
+        response.success = True
+        response.message = 'enabled' if request.data else 'disabled: commanding 0'
+        self.get_logger().info(response.message)
+        return response
+
+    def reset_callback(self, request, response):
+        """``~/reset``: integrator, deformation, estimator and RLS back to their initial state."""
+        with self.lock:
+            self.core.reset()
+        response.success = True
+        response.message = 'controller reset (integrator, deformation, RLS); schedule restarts'
+        self.get_logger().info(response.message)
+        return response
+
+    def diagnostics_callback(self) -> None:
+        """Publish the loop status on /diagnostics."""
+        core = self.core
+        st = DiagnosticStatus(name='rfpt_controller: loop', hardware_id='rfpt_testbench')
+        if core.status == STATUS_BAD_MEASUREMENT:
+            st.level, st.message = DiagnosticStatus.ERROR, 'non-finite or out-of-range measurement: PWM 0'
+        elif self._stale:
+            st.level, st.message = DiagnosticStatus.WARN, 'joint states stale: PWM 0'
+        elif not core.enabled:
+            st.level, st.message = DiagnosticStatus.WARN, 'disabled: PWM 0'
+        elif self._last_arrival is None:
+            st.level, st.message = DiagnosticStatus.WARN, 'waiting for joint states'
+        else:
+            st.level, st.message = DiagnosticStatus.OK, 'running'
+        vals = dict(self.counts)
+        vals.update({'control_step': core.k, 'iterations': core.iterations, 'trace_P': core.rls.trace_p,
+                     'rls_guard_resets': core.rls.guard_resets, 'rejected_param_sets': self.params.rejections,
+                     'command_pwm': core.command_pwm})
+        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                     for k, v in vals.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(arr)
+
+
+def _spin_quietly(executor) -> None:
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+
+
+def main(args=None):
+    """Entry point of ``controller`` / ``rfpt-controller``."""
+    rclpy.init(args=args)
+    node = executor = spinner = None
+    try:
+        node = ControllerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='controller-executor', daemon=True)
+        spinner.start()
+        node.run()
+    except StartupParamError as exc:
+        print(f'rfpt-controller: error: {exc}', flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+            spinner.join(timeout=2.0)
+        if node is not None:
+            node.joint_state_sub.destroy()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

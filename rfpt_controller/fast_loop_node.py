@@ -1,0 +1,63 @@
+"""A 1 kHz loop subscription served by the node's own thread instead of the rclpy executor.
+
+Measured on this machine (cProfile of a lockstep run): rebuilding the executor's wait set for every
+message (`Executor._wait_for_ready_callbacks`) cost ~0.4 ms per step for a node with parameter
+services, timers and QoS event handlers — more than the DDS round trip itself. The loop topic is
+therefore taken from a dedicated one-entry wait set in a loop thread, while the executor keeps
+serving services, parameters and timers on another thread.
+"""
+from __future__ import annotations
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+
+class DirectSubscription:
+    """Subscription that the executor never sees; :meth:`take` waits on it directly.
+
+    Parameters
+    ----------
+    node : Node
+        Owner (the subscription shows up under this node in the ROS graph).
+    msg_type, topic, qos
+        As for ``Node.create_subscription``.
+    """
+
+    def __init__(self, node: Node, msg_type, topic: str, qos):
+        self._node = node
+        self.msg_type = msg_type
+        self._sub = node.create_subscription(msg_type, topic, lambda _msg: None, qos)
+        # hide it and its QoS event handlers from the executor (it iterates node.subscriptions and
+        # node.waitables); left in, the event handlers kept the executor thread spinning
+        node._subscriptions.remove(self._sub)
+        for handler in self._sub.event_handlers:
+            node.remove_waitable(handler)
+        self._handle = self._sub.handle
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+        self._closed = False
+
+    @property
+    def topic_name(self) -> str:
+        """Resolved topic name."""
+        return self._sub.topic_name
+
+    def take(self, timeout_s: float):
+        """Wait up to ``timeout_s`` for a message; return it or ``None``."""
+        if self._closed:
+            return None
+        handle = self._handle
+        info = handle.take_message(self.msg_type, False)
+        if info is not None:
+            return info[0]
+        ws = self._wait_set
+        ws.clear_entities()
+        ws.add_subscription(handle)
+        ws.wait(int(timeout_s * 1e9))
+        info = handle.take_message(self.msg_type, False)
+        return None if info is None else info[0]
+
+    def destroy(self) -> None:
+        """Release the subscription (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self._sub.destroy()

@@ -1,0 +1,131 @@
+"""ROS 2 side of the parameter specs: descriptors, declaration and validated runtime changes.
+
+Imports rclpy (node-side module). The specs themselves live in plain-Python modules.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable, Iterable
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+
+from .paramspec import ParamError, ParamSpec, ParamTable
+
+_ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+_DBL_MAX = sys.float_info.max
+_INT_LIMIT = 2 ** 62
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """ParameterDescriptor of a spec: description with unit, type, range, read-only flag."""
+    unit = f" [{spec.unit}]" if spec.unit else ''
+    d = ParameterDescriptor(name=spec.name, type=_ROS_TYPES[spec.type],
+                            description=f"{spec.description}{unit}", read_only=spec.read_only,
+                            additional_constraints=spec.range_text())
+    if spec.choices is None and spec.type is float:
+        d.floating_point_range = [FloatingPointRange(
+            from_value=-_DBL_MAX if spec.min is None else float(spec.min),
+            to_value=_DBL_MAX if spec.max is None else float(spec.max), step=0.0)]
+    elif spec.choices is None and spec.type is int:
+        d.integer_range = [IntegerRange(from_value=-_INT_LIMIT if spec.min is None else int(spec.min),
+                                        to_value=_INT_LIMIT if spec.max is None else int(spec.max), step=1)]
+    return d
+
+
+class StartupParamError(RuntimeError):
+    """A parameter override given at start-up is invalid; the node refuses to start."""
+
+
+def declare_tables(node: Node, tables: Iterable[ParamTable]) -> dict:
+    """Declare every parameter of ``tables`` on ``node``; return the validated values.
+
+    Raises
+    ------
+    StartupParamError
+        An override (``--ros-args -p`` or ``--params-file``) has the wrong type or is out of range.
+    """
+    values: dict = {}
+    for table in tables:
+        raw = {}
+        for spec in table.specs:
+            try:
+                p = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            except (ParameterException, TypeError, ValueError) as exc:
+                raise StartupParamError(f"parameter '{spec.name}': {exc} ({spec.range_text()})") from None
+            raw[spec.name] = p.value
+        try:
+            values.update(table.validate(raw))
+        except ParamError as exc:
+            raise StartupParamError(str(exc)) from None
+    return values
+
+
+class ValidatedParams:
+    """On-set validation against the specs; accepted changes are queued for the next step boundary.
+
+    Parameters
+    ----------
+    node : Node
+        The node whose parameters are watched.
+    tables : iterable of ParamTable
+        Specs of the declared parameters.
+    values : dict
+        Current validated values (updated when a change is accepted).
+    extra_check : callable, optional
+        ``f(changes: dict, merged: dict) -> None`` raising :class:`ParamError` to reject
+        (e.g. the controller's own cross-checks).
+    """
+
+    def __init__(self, node: Node, tables: Iterable[ParamTable], values: dict,
+                 extra_check: Callable[[dict, dict], None] | None = None):
+        self.tables = tuple(tables)
+        self.values = values
+        self.pending: dict = {}
+        self.extra_check = extra_check
+        self.rejections = 0
+        self._node = node
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _table_of(self, name: str) -> ParamTable | None:
+        for t in self.tables:
+            if name in t:
+                return t
+        return None
+
+    def _on_set(self, params) -> SetParametersResult:
+        changes = {}
+        try:
+            for p in params:
+                table = self._table_of(p.name)
+                if table is None:
+                    raise ParamError(p.name, 'not a parameter of this node')
+                spec = table[p.name]
+                if spec.read_only:
+                    raise ParamError(p.name, 'read-only (structural); set it at start-up')
+                changes[p.name] = spec.coerce(p.value)
+            merged = dict(self.values)
+            merged.update(self.pending)
+            for table in self.tables:
+                part = {k: v for k, v in changes.items() if k in table}
+                if part:
+                    merged.update(table.validate(part, base={k: merged[k] for k in table.names()}))
+            if self.extra_check is not None:
+                self.extra_check(changes, merged)
+        except ParamError as exc:
+            self.rejections += 1
+            self._node.get_logger().warning(f"rejected parameter change: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.pending.update(changes)
+        return SetParametersResult(successful=True)
+
+    def take_pending(self) -> dict:
+        """Accepted changes since the last call (apply them at a step boundary)."""
+        if not self.pending:
+            return {}
+        out, self.pending = self.pending, {}
+        self.values.update(out)
+        return out

@@ -1,0 +1,289 @@
+"""ROS 2 simulator node: the plant (rfpt_sim.plant) behind ``joint_states`` / ``rfpt/command``.
+
+Modes (DESIGN.md §4):
+
+- ``lockstep``: publishes ``/clock``; publishes the joint state of step k, steps the plant only when
+  the command answering it (same stamp) arrived, then publishes step k+1. Deterministic: the same
+  indices as the offline runner. A joint state whose command is lost is re-published after
+  ``lockstep_retry_s``.
+- ``realtime``: a dedicated thread steps the plant at 1 kHz on absolute wall-clock deadlines and
+  holds the latest command (zero-order hold); no fresh command for ``command_timeout_s`` → PWM 0.
+  Counts deadline misses (a tick more than one period late), late and missing commands, latency
+  from command stamps.
+
+The joint state's effort is the PWM actually applied during the interval that just ended.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
+from rfpt_controller.fast_loop_node import DirectSubscription
+from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables
+
+from .params import PLANT_PARAMS, SIM_NODE_PARAMS
+from .plant import GearMotorPlant
+
+
+def ns_to_time(ns: int) -> Time:
+    """Integer nanoseconds → builtin_interfaces/Time."""
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def latency_summary(lat_ns: list) -> dict:
+    """p50/p99/max of latencies in µs (empty → zeros)."""
+    if not lat_ns:
+        return {'p50': 0.0, 'p99': 0.0, 'max': 0.0, 'count': 0}
+    a = np.asarray(lat_ns, dtype=float) / 1e3
+    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max()),
+            'count': int(a.size)}
+
+
+class SimNode(Node):
+    """Thin ROS wrapper around :class:`GearMotorPlant`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        values = declare_tables(self, (PLANT_PARAMS, SIM_NODE_PARAMS))
+        self.params = ValidatedParams(self, (PLANT_PARAMS, SIM_NODE_PARAMS), values)
+        self.plant = GearMotorPlant({k: values[k] for k in PLANT_PARAMS.names()})
+        self.mode = values['mode']
+        self.dt_ns = int(round(values['dt_s'] * 1e9))
+        self.n_steps = int(round(values['duration_s'] / values['dt_s'])) if values['duration_s'] > 0 else -1
+        self.timeout_ns = int(values['command_timeout_s'] * 1e9)
+        self.retry_s = values['lockstep_retry_s']
+        self.start_timeout_s = values['start_timeout_s']
+        self.summary_file = values['summary_file']
+        self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.mode == 'lockstep' else None
+        self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS)
+        self._js = JointState()
+        self._js.name = [values['joint_name']]
+        self._clock_msg = Clock()
+        self.k = 0                       # index of the joint state last published
+        self.done = threading.Event()
+        self.failed = ''
+        self.stats = {'steps': 0, 'deadline_misses': 0, 'late_commands': 0, 'missing_commands': 0,
+                      'command_timeouts': 0, 'retries': 0, 'unmatched_commands': 0, 'bad_commands': 0}
+        self.latencies_ns: list[int] = []
+        self._lock = threading.Lock()
+        self._cmd_pwm = 0.0
+        self._cmd_stamp_ns = -1
+        self._cmd_arrival_ns = 0
+        self._t_start = time.monotonic()
+        self._last_pub = 0.0
+        self.create_timer(1.0, self.diagnostics_callback)
+        self._stamp_ns = 0
+        self.get_logger().info(f"plant up: mode={self.mode}, spring={'on' if values['spring_enabled'] else 'off'}"
+                               f", duration={values['duration_s']} s")
+
+    # ------------------------------------------------------------------ shared
+    def _publish_state(self, stamp_ns: int) -> None:
+        plant = self.plant
+        js = self._js
+        js.header.stamp = ns_to_time(stamp_ns)
+        js.position = [plant.measured_position_rad()]
+        js.effort = [plant.applied_pwm]
+        if self.clock_pub is not None:
+            self._clock_msg.clock = js.header.stamp
+            self.clock_pub.publish(self._clock_msg)
+        self.js_pub.publish(js)
+        self._last_pub = time.monotonic()
+
+    def _finish(self, reason: str = '') -> None:
+        if self.done.is_set():
+            return
+        self.failed = reason
+        summary = self.summary()
+        if self.summary_file:
+            with open(self.summary_file, 'w', encoding='utf-8') as fh:
+                json.dump(summary, fh)
+        self.diagnostics_callback()
+        self.get_logger().info(f'sim finished: {json.dumps(summary)}')
+        self.done.set()
+
+    def summary(self) -> dict:
+        """Counters and latency statistics of the run so far."""
+        out = dict(self.stats)
+        out['mode'] = self.mode
+        out['latency_us'] = latency_summary(self.latencies_ns)
+        out['miss_ratio'] = out['deadline_misses'] / max(out['steps'], 1)
+        out['failed'] = self.failed
+        return out
+
+    # ------------------------------------------------------------------ lockstep
+    def command_callback(self, msg: JointState) -> None:
+        """A command arrived: lockstep steps on it; realtime stores it for the next tick."""
+        now_ns = time.time_ns()
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        pwm = msg.effort[0] if len(msg.effort) else math.nan
+        if not math.isfinite(pwm):
+            self.stats['bad_commands'] += 1
+            pwm = 0.0  # never forwarded to the H-bridge: treated as 0
+        if self.mode != 'lockstep':
+            with self._lock:
+                if stamp_ns > self._cmd_stamp_ns or self._cmd_stamp_ns < 0:
+                    self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns = pwm, stamp_ns, now_ns
+            return
+        if self.done.is_set() or stamp_ns != self._stamp_ns:
+            self.stats['unmatched_commands'] += 1
+            return
+        self.plant.step(pwm)
+        self.stats['steps'] += 1
+        self.k += 1
+        if self.n_steps >= 0 and self.k >= self.n_steps:
+            self._finish()
+            return
+        self._stamp_ns = self.k * self.dt_ns
+        self._publish_state(self._stamp_ns)
+
+    def run(self) -> None:
+        """The node's loop (call from the main thread while an executor serves the rest).
+
+        Lockstep: publish step 0, then step on each matching command. Realtime: start the 1 kHz
+        plant thread and take commands as they come.
+        """
+        if self.mode == 'realtime':
+            thread = threading.Thread(target=self.realtime_loop, name='sim-1kHz', daemon=True)
+            thread.start()
+        else:
+            self._publish_state(0)
+        take = self.command_sub.take
+        wait_s = min(self.retry_s, 0.05)
+        while rclpy.ok() and not self.done.is_set():
+            msg = take(wait_s)
+            if msg is not None:
+                self.command_callback(msg)
+            elif self.mode == 'lockstep':
+                self.lockstep_retry_callback()
+        self.done.wait(1.0)
+
+    def lockstep_retry_callback(self) -> None:
+        """Re-publish the current joint state if its command has not come (lost best-effort sample)."""
+        if self.done.is_set():
+            return
+        idle = time.monotonic() - self._last_pub
+        if self.k == 0 and time.monotonic() - self._t_start > self.start_timeout_s:
+            self.get_logger().error('no controller answered: giving up')
+            self._finish('no controller answered within start_timeout_s')
+            return
+        if idle >= self.retry_s:
+            self.stats['retries'] += 1
+            self._publish_state(self._stamp_ns)
+
+    # ------------------------------------------------------------------ realtime
+    def realtime_loop(self) -> None:
+        """1 kHz plant thread with absolute deadlines (no drift), zero-order hold of the command."""
+        dt_ns = self.dt_ns
+        plant = self.plant
+        start_ns = time.time_ns() + 20 * dt_ns
+        start_mono = time.monotonic_ns() + 20 * dt_ns
+        k = 0
+        answered_stamp = -1
+        sleep = time.sleep
+        mono = time.monotonic_ns
+        while not self.done.is_set() and rclpy.ok():
+            deadline = start_mono + k * dt_ns
+            wait = deadline - mono()
+            if wait > 0:
+                sleep(wait * 1e-9)
+            late = mono() - deadline
+            if late > dt_ns:
+                self.stats['deadline_misses'] += 1
+            stamp_ns = start_ns + k * dt_ns
+            if k > 0:
+                with self._lock:
+                    pwm, cstamp, arrival = self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns
+                prev_stamp = stamp_ns - dt_ns
+                if cstamp == prev_stamp:
+                    if cstamp != answered_stamp:
+                        self.latencies_ns.append(arrival - cstamp)
+                        answered_stamp = cstamp
+                elif cstamp < prev_stamp:
+                    self.stats['missing_commands'] += 1
+                if cstamp < 0 or stamp_ns - cstamp > self.timeout_ns:
+                    if cstamp >= 0 or k * dt_ns > self.timeout_ns:
+                        self.stats['command_timeouts'] += 1
+                    pwm = 0.0
+                plant.step(pwm)
+                self.stats['steps'] += 1
+                if self.n_steps >= 0 and k >= self.n_steps:
+                    self._count_late_tail()
+                    self._finish()
+                    return
+            self.k = k
+            self._publish_state(stamp_ns)
+            k += 1
+
+    def _count_late_tail(self) -> None:
+        # commands that arrived after the tick they were meant for (answering an older stamp)
+        self.stats['late_commands'] = sum(1 for x in self.latencies_ns if x > self.dt_ns)
+
+    # ------------------------------------------------------------------ diagnostics
+    def diagnostics_callback(self) -> None:
+        """Publish counters on /diagnostics."""
+        s = self.summary()
+        st = DiagnosticStatus(name='rfpt_sim: plant', hardware_id='rfpt_sim')
+        st.level = DiagnosticStatus.ERROR if self.failed else (
+            DiagnosticStatus.WARN if s['command_timeouts'] else DiagnosticStatus.OK)
+        st.message = self.failed or f'{self.mode}: step {self.k}'
+        flat = {k: v for k, v in s.items() if k != 'latency_us'}
+        flat.update({f'latency_{k}_us': v for k, v in s['latency_us'].items()})
+        flat['applied_pwm'] = self.plant.applied_pwm
+        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v)) for k, v in flat.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(arr)
+
+
+def _spin_quietly(executor) -> None:
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+
+
+def main(args=None):
+    """Entry point of ``sim`` / ``rfpt-sim``; exits when ``duration_s`` has been simulated."""
+    rclpy.init(args=args)
+    node = executor = spinner = None
+    code = 0
+    try:
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='sim-executor', daemon=True)
+        spinner.start()
+        node.run()
+        code = 1 if node.failed else 0
+    except StartupParamError as exc:
+        print(f'rfpt-sim: error: {exc}', flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+            spinner.join(timeout=2.0)
+        if node is not None:
+            node.command_sub.destroy()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
