@@ -1,0 +1,250 @@
+"""``rfpt-run``: the paper's experiment as a closed loop of real ROS 2 nodes over DDS.
+
+Starts the controller node and the plant side (simulator node) as separate processes that talk over
+``joint_states`` / ``rfpt/command``, collects the controller's labelled internals over DDS in this
+process, and prints the same indices as ``rfpt-experiment`` (in lockstep mode: the same numbers).
+Traffic stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set) on
+``ROS_DOMAIN_ID`` (``--domain-id``, else the environment, else 42).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+from rfpt_controller.indices import tracking_indices
+from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+from rfpt_controller.paramspec import ParamError, to_ros_params_yaml
+
+from .experiment import add_experiment_arguments, config_from_args
+from .params import PLANT_PARAMS, SIM_NODE_PARAMS
+
+DEFAULT_DOMAIN_ID = 42
+
+
+def _params_yaml(cfg, mode: str, summary_file: str) -> str:
+    """One ROS parameter file with the resolved controller and sim sections."""
+    sim_node = dict(SIM_NODE_PARAMS.defaults(), mode=mode, duration_s=cfg.seconds, summary_file=summary_file)
+    ctrl = to_ros_params_yaml('controller', CONTROLLER_PARAMS, cfg.controller)
+    ctrl_node = to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS).split('  ros__parameters:\n', 1)[1]
+    sim = to_ros_params_yaml('sim', PLANT_PARAMS, cfg.plant)
+    sim_extra = to_ros_params_yaml('x', SIM_NODE_PARAMS, sim_node).split('  ros__parameters:\n', 1)[1]
+    return ctrl + ctrl_node + sim + sim_extra
+
+
+def ros_environment(domain_id: int | None) -> dict:
+    """Environment for the child nodes: localhost discovery, the chosen domain."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_DOMAIN_ID', str(DEFAULT_DOMAIN_ID))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return env
+
+
+class InternalsCollector:
+    """Collects (stamp, e) from ``rfpt/internals`` over DDS in a thread of this process."""
+
+    def __init__(self):
+        import rclpy
+        from sensor_msgs.msg import JointState
+
+        from rfpt_controller.controller_node import RECORD_QOS, stamp_to_ns
+        from rfpt_controller.fast_loop_node import DirectSubscription
+
+        self._rclpy = rclpy
+        self._ctx = rclpy.context.Context()
+        rclpy.init(context=self._ctx)
+        self.node = rclpy.create_node('rfpt_run_collector', context=self._ctx)
+        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', RECORD_QOS)
+        self._stamp_to_ns = stamp_to_ns
+        self.stamps: list[int] = []
+        self.errors: list[float] = []
+        self._e_index = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name='collector', daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        take = self.sub.take
+        s2n = self._stamp_to_ns
+        while not self._stop.is_set():
+            msg = take(0.05)
+            if msg is None:
+                continue
+            if self._e_index is None:
+                self._e_index = list(msg.name).index('e_rad')
+            self.stamps.append(s2n(msg.header.stamp))
+            self.errors.append(msg.position[self._e_index])
+
+    def count(self) -> int:
+        """Messages received so far."""
+        return len(self.stamps)
+
+    def close(self) -> None:
+        """Stop the thread and the private rclpy context."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.sub.destroy()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self._ctx)
+
+
+def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None:
+    if proc is None or proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
+                    timeout_s: float | None = None, log_dir: str | None = None) -> dict:
+    """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
+
+    Raises
+    ------
+    RuntimeError
+        A node failed to start or the run did not complete within ``timeout_s``.
+    """
+    env = ros_environment(domain_id)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    n = int(round(cfg.seconds / cfg.controller['dt_s']))
+    if timeout_s is None:
+        timeout_s = 60.0 + (4.0 if mode == 'lockstep' else 2.0) * cfg.seconds
+    tmp = tempfile.mkdtemp(prefix='rfpt-run-')
+    logs = log_dir or tmp
+    summary_file = os.path.join(tmp, 'sim-summary.json')
+    params = os.path.join(tmp, 'params.yaml')
+    with open(params, 'w', encoding='utf-8') as fh:
+        fh.write(_params_yaml(cfg, mode, summary_file))
+    py = sys.executable
+    collector = InternalsCollector()
+    ctrl = sim = None
+    ctrl_log = open(os.path.join(logs, 'controller.log'), 'w', encoding='utf-8')
+    sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
+    t0 = time.monotonic()
+    try:
+        ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
+                                 params], env=env, stdout=ctrl_log, stderr=subprocess.STDOUT)
+        # reliable internals published before the collector matched would be lost: wait for the match
+        match_deadline = time.monotonic() + 30.0
+        while collector.node.count_publishers('rfpt/internals') == 0:
+            if ctrl.poll() is not None:
+                raise RuntimeError(f'controller exited with {ctrl.returncode}; see {ctrl_log.name}')
+            if time.monotonic() > match_deadline:
+                raise RuntimeError('controller did not come up within 30 s')
+            time.sleep(0.05)
+        time.sleep(0.5)
+        t_loop = time.monotonic()
+        sim = subprocess.Popen([py, '-m', 'rfpt_sim.sim_node', '--ros-args', '--params-file', params],
+                               env=env, stdout=sim_log, stderr=subprocess.STDOUT)
+        last_print = time.monotonic()
+        while sim.poll() is None:
+            time.sleep(0.1)
+            now = time.monotonic()
+            if ctrl.poll() is not None:
+                raise RuntimeError(f'controller exited with {ctrl.returncode}; see {ctrl_log.name}')
+            if now - t0 > timeout_s:
+                raise RuntimeError(f'run did not finish within {timeout_s:.0f} s; see {sim_log.name}')
+            if progress and now - last_print >= 2.0:
+                last_print = now
+                done = collector.count()
+                print(f'\r[rfpt-run] {mode}: {done * cfg.controller["dt_s"]:6.1f} / {cfg.seconds:g} s simulated '
+                      f'({100.0 * done / n:5.1f} %), {now - t0:5.1f} s wall', end='', file=sys.stderr, flush=True)
+        wall = time.monotonic() - t0
+        loop_wall = time.monotonic() - t_loop
+        # let the last internals arrive (reliable, in flight)
+        deadline = time.monotonic() + 2.0
+        while collector.count() < n and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if progress:
+            print(file=sys.stderr)
+        if sim.returncode != 0 or not os.path.exists(summary_file):
+            raise RuntimeError(f'simulator failed (exit {sim.returncode}); see {sim_log.name}')
+        with open(summary_file, encoding='utf-8') as fh:
+            sim_summary = json.load(fh)
+    finally:
+        _stop_process(sim)
+        _stop_process(ctrl)
+        collector.close()
+        ctrl_log.close()
+        sim_log.close()
+    stamps = np.asarray(collector.stamps, dtype=np.int64)
+    errors = np.asarray(collector.errors, dtype=float)
+    order = np.argsort(stamps, kind='stable')
+    stamps, errors = stamps[order], errors[order]
+    if stamps.size == 0:
+        raise RuntimeError('no controller internals received')
+    t = (stamps - stamps[0]) * 1e-9
+    window = cfg.scoring_window()
+    out = tracking_indices(t, errors, window)
+    out.update({'window_s': list(window), 'steps_run': sim_summary['steps'], 'wall_s': wall,
+                'loop_wall_s': loop_wall, 'realtime_factor': cfg.seconds / loop_wall, 'steps': cfg.controller['steps'],
+                'spring': cfg.plant['spring_enabled'], 'mode': mode, 'controller_steps_received': int(stamps.size),
+                'missing_internals': int(max(n - stamps.size, 0)), 'domain_id': int(env['ROS_DOMAIN_ID'])})
+    if mode == 'realtime':
+        out.update({'deadline_misses': sim_summary['deadline_misses'], 'miss_ratio': sim_summary['miss_ratio'],
+                    'latency_us': {k: sim_summary['latency_us'][k] for k in ('p50', 'p99', 'max')},
+                    'late_commands': sim_summary['late_commands'],
+                    'missing_commands': sim_summary['missing_commands'],
+                    'command_timeouts': sim_summary['command_timeouts']})
+    else:
+        out['lockstep_retries'] = sim_summary['retries']
+    return out
+
+
+def main(args=None) -> int:
+    """Entry point of ``rfpt-run``."""
+    ap = argparse.ArgumentParser(prog='rfpt-run', description=__doc__.splitlines()[0])
+    add_experiment_arguments(ap)
+    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                    help='lockstep: deterministic, sim time (default); realtime: 1 kHz wall clock')
+    ap.add_argument('--domain-id', type=int, help=f'ROS_DOMAIN_ID (default: environment, else {DEFAULT_DOMAIN_ID})')
+    ap.add_argument('--no-progress', action='store_true', help='no progress line on stderr')
+    ap.add_argument('--log-dir', help='where node logs go (default: a temp dir)')
+    ns = ap.parse_args(args)
+    try:
+        cfg = config_from_args(ns)
+        if ns.domain_id is not None and not 0 <= ns.domain_id <= 232:
+            raise ParamError('domain_id', f'must be in [0, 232], got {ns.domain_id}')
+    except ParamError as exc:
+        print(f'rfpt-run: error: {exc}', file=sys.stderr)
+        return 2
+    try:
+        res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir)
+    except (RuntimeError, ValueError) as exc:
+        print(f'rfpt-run: error: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('rfpt-run: interrupted', file=sys.stderr)
+        return 130
+    if ns.json:
+        print(json.dumps(res))
+    else:
+        w = res['window_s']
+        line = (f"{res['mode']} s={res['steps']} spring={'on' if res['spring'] else 'off'} window {w[0]:g}-{w[1]:g} s: "
+                f"e_max={res['e_max']:.5f} rad  mu_e={res['mu_e']:.5f} rad  sigma_e={res['sigma_e']:.5f} rad  "
+                f"({res['steps_run']} steps in {res['wall_s']:.1f} s, {res['realtime_factor']:.2f}x real time)")
+        if res['mode'] == 'realtime':
+            lat = res['latency_us']
+            line += (f"\n  deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), latency p50 "
+                     f"{lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+        print(line)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
