@@ -26,6 +26,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
+from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
+
 from .controller import STATUS_BAD_MEASUREMENT, RfptController
 from .fast_loop_node import DirectSubscription
 from .node_params import StartupParamError, ValidatedParams, declare_tables
@@ -36,7 +38,8 @@ LOOP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, histor
 #: QoS of the recorded side topics: reliable with a deep history so a recorder loses nothing.
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
-REFERENCE_LABELS = ['q_N_rad', 'qd_N_rad_s', 'qdd_N_rad_s2']
+REFERENCE_LABELS = ('q_N_rad', 'qd_N_rad_s', 'qdd_N_rad_s2')
+_EMPTY = ()
 
 
 def stamp_to_ns(stamp) -> int:
@@ -53,6 +56,7 @@ class ControllerNode(Node):
         self.params = ValidatedParams(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS), values)
         self.core = RfptController({k: values[k] for k in CONTROLLER_PARAMS.names()})
         self.joint_name = values['joint_name']
+        self._names = [self.joint_name]
         self.publish_internals = values['publish_internals']
         self.timeout_s = values['joint_state_timeout_s']
 
@@ -60,20 +64,16 @@ class ControllerNode(Node):
         self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
         self.internals_pub = self.create_publisher(JointState, 'rfpt/internals', RECORD_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.joint_state_sub = DirectSubscription(self, JointState, 'joint_states', LOOP_QOS)
+        self.joint_state_sub = DirectSubscription(self, JointState, 'joint_states', LOOP_QOS, raw=True)
         self.lock = threading.Lock()  # core state: loop thread vs. services/timers on the executor
         self.create_service(SetBool, '~/enable', self.enable_callback)
         self.create_service(Trigger, '~/reset', self.reset_callback)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)
         self.watchdog_timer = self.create_timer(min(0.01, self.timeout_s / 2), self.watchdog_callback)
 
-        # reused messages: labels are set once, only values change per step
-        self._cmd = JointState()
-        self._cmd.name = [self.joint_name]
-        self._ref = JointState()
-        self._ref.name = list(REFERENCE_LABELS)
-        self._int = JointState()
-        self._int.name = self.core.internal_labels()
+        # loop messages are encoded to exact CDR directly (rfpt_record.cdr, ~4 µs) and published raw
+        self._cmd_bytes = b''
+        self._int_labels = self.core.internal_labels()
         self._t0_ns = None
         self._last_stamp_ns = None
         self._last_arrival = None
@@ -92,13 +92,19 @@ class ControllerNode(Node):
         take = self.joint_state_sub.take
         lock = self.lock
         while rclpy.ok():
-            msg = take(0.05)
-            if msg is not None:
-                with lock:
-                    self.joint_state_callback(msg)
+            data = take(0.05)
+            if data is None:
+                continue
+            try:
+                msg = decode_joint_state(data)
+            except CdrError:
+                self.counts['malformed'] += 1
+                continue
+            with lock:
+                self.joint_state_callback(msg)
 
-    def joint_state_callback(self, msg: JointState) -> None:
-        """Compute and publish the command answering ``msg``."""
+    def joint_state_callback(self, msg) -> None:
+        """Compute and publish the command answering ``msg`` (a decoded JointState)."""
         stamp_ns = stamp_to_ns(msg.header.stamp)
         self._last_arrival = time.monotonic()
         if self._stale:
@@ -109,7 +115,7 @@ class ControllerNode(Node):
             if stamp_ns == last:
                 # a plant retrying a lost command: answer again, do not step twice
                 self.counts['duplicates'] += 1
-                self.command_pub.publish(self._cmd)
+                self.command_pub.publish(self._cmd_bytes)
                 return
             if stamp_ns < last:
                 self.counts['reordered'] += 1
@@ -121,25 +127,22 @@ class ControllerNode(Node):
         if changes:
             self._apply_changes(changes)
         try:
-            q = msg.position[0]
-            applied = msg.effort[0] if len(msg.effort) else 0.0
+            q = float(msg.position[0])
+            applied = float(msg.effort[0]) if len(msg.effort) else 0.0
         except IndexError:
             self.counts['malformed'] += 1
             q, applied = math.nan, 0.0
         core = self.core
         pwm = core.step((stamp_ns - self._t0_ns) * 1e-9, q, applied)
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.effort = [pwm]
-        self.command_pub.publish(cmd)
+        sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
+        self._cmd_bytes = encode_joint_state_fields(sec, nsec, '', self._names, _EMPTY, _EMPTY, [pwm])
+        self.command_pub.publish(self._cmd_bytes)
         self.counts['steps'] += 1
         if self.publish_internals:
-            self._ref.header.stamp = msg.header.stamp
-            self._ref.position = [core.q_n, core.qd_n, core.qdd_n]
-            self.reference_pub.publish(self._ref)
-            self._int.header.stamp = msg.header.stamp
-            self._int.position = core.internal_values()
-            self.internals_pub.publish(self._int)
+            self.reference_pub.publish(encode_joint_state_fields(
+                sec, nsec, '', REFERENCE_LABELS, [core.q_n, core.qd_n, core.qdd_n], _EMPTY, _EMPTY))
+            self.internals_pub.publish(encode_joint_state_fields(
+                sec, nsec, '', self._int_labels, core.internal_values(), _EMPTY, _EMPTY))
         if core.status != self._last_status:
             if core.status == STATUS_BAD_MEASUREMENT:
                 self.get_logger().error(f'bad measurement (q={q!r}, applied={applied!r}): commanding 0')
@@ -153,14 +156,14 @@ class ControllerNode(Node):
         if core_changes:
             self.core.set_params(core_changes)
             if 'steps' in core_changes:
-                self._int.name = self.core.internal_labels()
+                self._int_labels = self.core.internal_labels()
         if 'publish_internals' in changes:
             self.publish_internals = changes['publish_internals']
         if 'joint_state_timeout_s' in changes:
             self.timeout_s = changes['joint_state_timeout_s']
         if 'joint_name' in changes:
             self.joint_name = changes['joint_name']
-            self._cmd.name = [self.joint_name]
+            self._names = [self.joint_name]
         self.get_logger().info(f'applied parameter change at step {self.core.k}: {changes}')
 
     def watchdog_callback(self) -> None:
@@ -174,9 +177,10 @@ class ControllerNode(Node):
     def _go_stale(self) -> None:
         self._stale = True
         self.counts['stale_events'] += 1
-        zero = JointState(name=[self.joint_name], effort=[0.0])  # _cmd stays the last real answer
-        zero.header.stamp = self.get_clock().now().to_msg()
-        self.command_pub.publish(zero)
+        # a zero with the current time; _cmd_bytes stays the last real answer
+        now = self.get_clock().now().to_msg()
+        self.command_pub.publish(encode_joint_state_fields(now.sec, now.nanosec, '', self._names, _EMPTY,
+                                                           _EMPTY, [0.0]))
         self.get_logger().warning(f'no joint state for {self.timeout_s * 1e3:.0f} ms: commanded 0')
         self.diagnostics_callback()
 

@@ -21,11 +21,15 @@ class DirectSubscription:
         Owner (the subscription shows up under this node in the ROS graph).
     msg_type, topic, qos
         As for ``Node.create_subscription``.
+    raw : bool
+        :meth:`take` returns the serialized CDR bytes (decode with ``rfpt_record.cdr``: ~9 µs for
+        a JointState instead of ~30 µs for rclpy's message conversion).
     """
 
-    def __init__(self, node: Node, msg_type, topic: str, qos):
+    def __init__(self, node: Node, msg_type, topic: str, qos, raw: bool = False):
         self._node = node
         self.msg_type = msg_type
+        self._raw = bool(raw)
         self._sub = node.create_subscription(msg_type, topic, lambda _msg: None, qos)
         # hide it and its QoS event handlers from the executor (it iterates node.subscriptions and
         # node.waitables); left in, the event handlers kept the executor thread spinning
@@ -46,14 +50,11 @@ class DirectSubscription:
         if self._closed:
             return None
         handle = self._handle
-        info = handle.take_message(self.msg_type, False)
-        if info is not None:
-            return info[0]
         ws = self._wait_set
         ws.clear_entities()
         ws.add_subscription(handle)
         ws.wait(int(timeout_s * 1e9))
-        info = handle.take_message(self.msg_type, False)
+        info = handle.take_message(self.msg_type, self._raw)
         return None if info is None else info[0]
 
     def destroy(self) -> None:

@@ -254,7 +254,7 @@ def to_ros_params_yaml(node_name: str, table: ParamTable, values: Mapping[str, A
     """Render a table as a commented ROS 2 parameter file (what ``config/*.yaml`` holds)."""
     vals = table.defaults() if values is None else values
     lines = [f"# {table.title}. Generated from the parameter spec; edit values, not names.",
-             f"# Regenerate: python -m rfpt_sim.params --write-config", f"{node_name}:",
+             "# Regenerate: python -m rfpt_sim.params --write-config", f"{node_name}:",
              "  ros__parameters:"]
     for s in table.specs:
         unit = f" [{s.unit}]" if s.unit else ''

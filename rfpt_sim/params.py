@@ -86,8 +86,6 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
 
 def main(args=None) -> int:
     """Write ``config/controller.yaml``, ``config/sim.yaml`` and ``docs/PARAMETERS.md``."""
-    from rfpt_controller.params import CONTROLLER_PARAMS
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--write-config', action='store_true', help='regenerate the files')
     ap.add_argument('--root', default=os.path.join(os.path.dirname(__file__), '..'))

@@ -106,13 +106,37 @@ class GearMotorPlant:
 
     def step(self, pwm: float) -> None:
         """Advance one sample period with ``pwm`` held (zero-order hold)."""
-        p = self.params
         u = self.apply_pwm(pwm)
         self.applied_pwm = u
+        self._integrate(u, self.params['substeps'])
+        self.steps += 1
+        self.t_s = self.steps * self.dt_s
+
+    def step_switching(self, pwm_before: float, pwm_after: float, switch_fraction: float) -> None:
+        """Advance one sample period in which the command changed part-way through.
+
+        Models a plant side that applies a command the moment it arrives (as an MCU does): the
+        first ``switch_fraction`` of the period runs on ``pwm_before``, the rest on ``pwm_after``
+        (rounded to whole substeps). :attr:`applied_pwm` is then the time-weighted mean.
+        """
+        n = self.params['substeps']
+        f = 0.0 if not switch_fraction > 0.0 else (1.0 if switch_fraction > 1.0 else switch_fraction)
+        n_before = int(round(f * n))
+        u0, u1 = self.apply_pwm(pwm_before), self.apply_pwm(pwm_after)
+        if n_before:
+            self._integrate(u0, n_before)
+        if n - n_before:
+            self._integrate(u1, n - n_before)
+        self.applied_pwm = (u0 * n_before + u1 * (n - n_before)) / n
+        self.steps += 1
+        self.t_s = self.steps * self.dt_s
+
+    def _integrate(self, u: float, n: int) -> None:
+        """``n`` substeps of dt/substeps with the (sanitised) PWM ``u`` held."""
+        p = self.params
         v = h_bridge_voltage(u, p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'])
         self.voltage_v = v
-        n = p['substeps']
-        h = self.dt_s / n
+        h = self.dt_s / p['substeps']
         r_ohm = p['resistance_ohm']
         k_e = p['back_emf_v_s_per_rad']
         k_t = p['torque_constant_nm_per_a']
@@ -162,8 +186,6 @@ class GearMotorPlant:
         self.q_rad, self.omega_rad_s = q, w
         self.stuck = stuck
         self.current_a = (v - k_e * w) / r_ohm
-        self.steps += 1
-        self.t_s = self.steps * self.dt_s
 
     def encoder_counts(self) -> int:
         """Quadrature count since power-up: floor(q·cpr/2π) relative to the initial position."""

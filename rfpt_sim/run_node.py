@@ -57,33 +57,47 @@ class InternalsCollector:
         import rclpy
         from sensor_msgs.msg import JointState
 
-        from rfpt_controller.controller_node import RECORD_QOS, stamp_to_ns
+        from rfpt_controller.controller_node import RECORD_QOS
         from rfpt_controller.fast_loop_node import DirectSubscription
 
         self._rclpy = rclpy
         self._ctx = rclpy.context.Context()
         rclpy.init(context=self._ctx)
         self.node = rclpy.create_node('rfpt_run_collector', context=self._ctx)
-        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', RECORD_QOS)
-        self._stamp_to_ns = stamp_to_ns
+        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', RECORD_QOS, raw=True)
         self.stamps: list[int] = []
         self.errors: list[float] = []
-        self._e_index = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='collector', daemon=True)
         self._thread.start()
 
     def _loop(self) -> None:
+        import struct
+
+        from rfpt_record.cdr import decode_joint_state
+
         take = self.sub.take
-        s2n = self._stamp_to_ns
+        stamp_at = struct.Struct('<iI').unpack_from
+        f64_at = struct.Struct('<d').unpack_from
+        size = off = None  # fast path: fixed layout while the labels do not change
         while not self._stop.is_set():
-            msg = take(0.05)
-            if msg is None:
+            data = take(0.05)
+            if data is None:
                 continue
-            if self._e_index is None:
-                self._e_index = list(msg.name).index('e_rad')
-            self.stamps.append(s2n(msg.header.stamp))
-            self.errors.append(msg.position[self._e_index])
+            if len(data) != size:
+                msg = decode_joint_state(data)
+                i = list(msg.name).index('e_rad')
+                size = len(data)
+                # position is the last float64 block before the two empty sequences (2 × u32)
+                off = size - 8 - 8 * len(msg.position) + 8 * i
+                if f64_at(data, off)[0] != msg.position[i] or len(msg.velocity) or len(msg.effort):
+                    size = None
+                self.stamps.append(msg.stamp_ns)
+                self.errors.append(float(msg.position[i]))
+                continue
+            sec, nsec = stamp_at(data, 4)
+            self.stamps.append(sec * 1_000_000_000 + nsec)
+            self.errors.append(f64_at(data, off)[0])
 
     def count(self) -> int:
         """Messages received so far."""

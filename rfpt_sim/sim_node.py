@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
 from rfpt_controller.fast_loop_node import DirectSubscription
+from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
 from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables
 
 from .params import PLANT_PARAMS, SIM_NODE_PARAMS
@@ -40,6 +41,16 @@ from .plant import GearMotorPlant
 def ns_to_time(ns: int) -> Time:
     """Integer nanoseconds → builtin_interfaces/Time."""
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _reduce_timer_slack() -> None:
+    """Ask Linux for 1 µs timer slack on this thread (default 50 µs) so sleeps end on time."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
 
 
 def latency_summary(lat_ns: list) -> dict:
@@ -69,14 +80,12 @@ class SimNode(Node):
         self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.mode == 'lockstep' else None
-        self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS)
-        self._js = JointState()
-        self._js.name = [values['joint_name']]
-        self._clock_msg = Clock()
+        self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS, raw=True)
+        self._names = (values['joint_name'],)
         self.k = 0                       # index of the joint state last published
         self.done = threading.Event()
         self.failed = ''
-        self.stats = {'steps': 0, 'deadline_misses': 0, 'late_commands': 0, 'missing_commands': 0,
+        self.stats = {'commands_received': 0, 'steps': 0, 'deadline_misses': 0, 'late_commands': 0, 'missing_commands': 0,
                       'command_timeouts': 0, 'retries': 0, 'unmatched_commands': 0, 'bad_commands': 0}
         self.latencies_ns: list[int] = []
         self._lock = threading.Lock()
@@ -93,15 +102,12 @@ class SimNode(Node):
     # ------------------------------------------------------------------ shared
     def _publish_state(self, stamp_ns: int) -> None:
         plant = self.plant
-        js = self._js
-        js.header.stamp = ns_to_time(stamp_ns)
-        js.position = [plant.measured_position_rad()]
-        js.effort = [plant.applied_pwm]
-        if self.clock_pub is not None:
-            self._clock_msg.clock = js.header.stamp
-            self.clock_pub.publish(self._clock_msg)
-        self.js_pub.publish(js)
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        self.js_pub.publish(encode_joint_state_fields(sec, nsec, '', self._names, [plant.measured_position_rad()],
+                                                      (), [plant.applied_pwm]))
         self._last_pub = time.monotonic()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(encode_clock(stamp_ns))
 
     def _finish(self, reason: str = '') -> None:
         if self.done.is_set():
@@ -129,7 +135,8 @@ class SimNode(Node):
         """A command arrived: lockstep steps on it; realtime stores it for the next tick."""
         now_ns = time.time_ns()
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        pwm = msg.effort[0] if len(msg.effort) else math.nan
+        self.stats['commands_received'] += 1
+        pwm = float(msg.effort[0]) if len(msg.effort) else math.nan
         if not math.isfinite(pwm):
             self.stats['bad_commands'] += 1
             pwm = 0.0  # never forwarded to the H-bridge: treated as 0
@@ -164,8 +171,13 @@ class SimNode(Node):
         take = self.command_sub.take
         wait_s = min(self.retry_s, 0.05)
         while rclpy.ok() and not self.done.is_set():
-            msg = take(wait_s)
-            if msg is not None:
+            data = take(wait_s)
+            if data is not None:
+                try:
+                    msg = decode_joint_state(data)
+                except CdrError:
+                    self.stats['bad_commands'] += 1
+                    continue
                 self.command_callback(msg)
             elif self.mode == 'lockstep':
                 self.lockstep_retry_callback()
@@ -186,51 +198,60 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ realtime
     def realtime_loop(self) -> None:
-        """1 kHz plant thread with absolute deadlines (no drift), zero-order hold of the command."""
+        """1 kHz plant thread on absolute deadlines (no drift).
+
+        At tick k the interval [t_{k-1}, t_k] is integrated with the commands as they were applied
+        on the wall clock: the held command until the newest one arrived, then the newest one
+        (:meth:`GearMotorPlant.step_switching`), as an MCU applies a command on arrival. No fresh
+        command for ``command_timeout_s`` → PWM 0. Then the joint state of t_k is published.
+        """
+        _reduce_timer_slack()
         dt_ns = self.dt_ns
         plant = self.plant
-        start_ns = time.time_ns() + 20 * dt_ns
-        start_mono = time.monotonic_ns() + 20 * dt_ns
+        lead_ns = 20 * dt_ns
+        start_mono = time.monotonic_ns() + lead_ns
+        start_ns = time.time_ns() + lead_ns
         k = 0
-        answered_stamp = -1
+        held = 0.0
+        held_stamp = -1
         sleep = time.sleep
         mono = time.monotonic_ns
+        stats = self.stats
         while not self.done.is_set() and rclpy.ok():
             deadline = start_mono + k * dt_ns
             wait = deadline - mono()
             if wait > 0:
                 sleep(wait * 1e-9)
-            late = mono() - deadline
-            if late > dt_ns:
-                self.stats['deadline_misses'] += 1
+            if mono() - deadline > dt_ns:
+                stats['deadline_misses'] += 1
             stamp_ns = start_ns + k * dt_ns
             if k > 0:
+                prev_stamp = stamp_ns - dt_ns
                 with self._lock:
                     pwm, cstamp, arrival = self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns
-                prev_stamp = stamp_ns - dt_ns
-                if cstamp == prev_stamp:
-                    if cstamp != answered_stamp:
-                        self.latencies_ns.append(arrival - cstamp)
-                        answered_stamp = cstamp
-                elif cstamp < prev_stamp:
-                    self.stats['missing_commands'] += 1
-                if cstamp < 0 or stamp_ns - cstamp > self.timeout_ns:
-                    if cstamp >= 0 or k * dt_ns > self.timeout_ns:
-                        self.stats['command_timeouts'] += 1
-                    pwm = 0.0
-                plant.step(pwm)
-                self.stats['steps'] += 1
+                if cstamp != held_stamp and cstamp >= 0:
+                    # a new command: it acted from its arrival (clipped to this interval)
+                    self.latencies_ns.append(arrival - cstamp)
+                    frac = (arrival - prev_stamp) / dt_ns
+                    before = held
+                    held, held_stamp = pwm, cstamp
+                    if cstamp != prev_stamp:
+                        stats['late_commands'] += 1
+                else:
+                    frac, before = 0.0, held
+                    stats['missing_commands'] += 1
+                if held_stamp < 0 or stamp_ns - held_stamp > self.timeout_ns:
+                    if held_stamp >= 0 or k * dt_ns > self.timeout_ns:
+                        stats['command_timeouts'] += 1
+                    held = before = 0.0
+                plant.step_switching(before, held, frac)
+                stats['steps'] += 1
                 if self.n_steps >= 0 and k >= self.n_steps:
-                    self._count_late_tail()
                     self._finish()
                     return
             self.k = k
             self._publish_state(stamp_ns)
             k += 1
-
-    def _count_late_tail(self) -> None:
-        # commands that arrived after the tick they were meant for (answering an older stamp)
-        self.stats['late_commands'] = sum(1 for x in self.latencies_ns if x > self.dt_ns)
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_callback(self) -> None:
