@@ -30,7 +30,7 @@ from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fie
 
 from .controller import STATUS_BAD_MEASUREMENT, RfptController
 from .fast_loop_node import DirectSubscription
-from .node_params import StartupParamError, ValidatedParams, declare_tables
+from .node_params import StartupParamError, ValidatedParams, declare_tables, handle_help
 from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
 #: QoS of the 1 kHz loop topics: best effort, depth 1 (DESIGN.md §4).
@@ -237,6 +237,8 @@ def _spin_quietly(executor) -> None:
 
 def main(args=None):
     """Entry point of ``controller`` / ``rfpt-controller``."""
+    if handle_help(args, 'rfpt-controller', __doc__, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
+        return 0
     rclpy.init(args=args)
     node = executor = spinner = None
     try:

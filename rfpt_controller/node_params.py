@@ -129,3 +129,16 @@ class ValidatedParams:
         out, self.pending = self.pending, {}
         self.values.update(out)
         return out
+
+
+def handle_help(args, prog: str, doc: str, tables: Iterable[ParamTable]) -> bool:
+    """Print usage (with the parameters of ``tables``) for ``-h``/``--help``; True if printed."""
+    argv = sys.argv[1:] if args is None else list(args)
+    if '-h' not in argv and '--help' not in argv:
+        return False
+    print(f"usage: {prog} [--ros-args [-p NAME:=VALUE]... [--params-file FILE]]\n\n{doc.strip()}\n\nparameters:")
+    for table in tables:
+        for spec in table.specs:
+            unit = f' [{spec.unit}]' if spec.unit else ''
+            print(f"  {spec.name} (default {spec.default!r}{unit}; {spec.range_text()}): {spec.description}")
+    return True

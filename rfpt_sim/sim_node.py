@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
 from rfpt_controller.fast_loop_node import DirectSubscription
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
-from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables
+from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables, handle_help
 
 from .params import PLANT_PARAMS, SIM_NODE_PARAMS
 from .plant import GearMotorPlant
@@ -279,6 +279,8 @@ def _spin_quietly(executor) -> None:
 
 def main(args=None):
     """Entry point of ``sim`` / ``rfpt-sim``; exits when ``duration_s`` has been simulated."""
+    if handle_help(args, 'rfpt-sim', __doc__, (PLANT_PARAMS, SIM_NODE_PARAMS)):
+        return 0
     rclpy.init(args=args)
     node = executor = spinner = None
     code = 0

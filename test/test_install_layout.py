@@ -1,0 +1,61 @@
+"""The ament layout: colcon (from PyPI) builds the package so that ``ros2 run`` would find it."""
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EXECUTABLES = ['controller', 'sim', 'run', 'experiment', 'param', 'record', 'replay', 'report', 'identify',
+               'bridge', 'emulator', 'bench', 'sweep']
+
+
+@pytest.fixture(scope='module')
+def install(tmp_path_factory):
+    colcon = pathlib.Path(sys.executable).with_name('colcon')
+    if not colcon.exists():
+        pytest.skip('colcon not installed in this environment (scripts/setup.sh installs it)')
+    tmp = tmp_path_factory.mktemp('colcon')
+    src = tmp / 'src' / 'rfpt_testbench'
+    files = subprocess.run(['git', 'ls-files'], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    for rel in files:
+        if rel.startswith(('firmware/', 'test/')) or not (ROOT / rel).exists():
+            continue
+        dst = src / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, dst)
+    proc = subprocess.run([str(colcon), '--log-base', str(tmp / 'log'), 'build', '--base-paths', str(tmp / 'src'),
+                           '--build-base', str(tmp / 'build'), '--install-base', str(tmp / 'install')],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return tmp / 'install' / 'rfpt_testbench'
+
+
+def test_ament_index_and_share(install):
+    assert (install / 'share/ament_index/resource_index/packages/rfpt_testbench').exists()
+    assert (install / 'share/rfpt_testbench/package.xml').exists()
+    assert (install / 'share/rfpt_testbench/config/controller.yaml').exists()
+    assert (install / 'share/rfpt_testbench/config/sim.yaml').exists()
+
+
+def test_executables_in_lib_for_ros2_run(install):
+    lib = install / 'lib' / 'rfpt_testbench'
+    for exe in EXECUTABLES:
+        assert (lib / exe).exists(), exe
+        assert os.access(lib / exe, os.X_OK), exe
+
+
+def test_installed_executable_starts(install):
+    site = next((install / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, PYTHONPATH=str(site))
+    out = subprocess.run([str(install / 'lib/rfpt_testbench/experiment'), '--seconds', '0.5', '--json'],
+                         capture_output=True, text=True, timeout=60, env=env, cwd=install)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)['steps_run'] == 500
+    for exe in ('controller', 'sim', 'run', 'param'):
+        h = subprocess.run([str(install / 'lib/rfpt_testbench' / exe), '--help'], capture_output=True, text=True,
+                           timeout=60, env=env, cwd=install)
+        assert h.returncode == 0 or 'usage' in (h.stdout + h.stderr).lower() or 'ros' in h.stdout + h.stderr, exe

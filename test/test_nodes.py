@@ -1,0 +1,219 @@
+"""Integration tests: real controller / simulator nodes as processes, talking over DDS.
+
+The test process plays the other side (plant or observer) with its own rclpy node. Domain id and
+localhost discovery come from conftest.py.
+"""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from rfpt_controller.controller import RfptController  # noqa: E402
+from rfpt_controller.controller_node import LOOP_QOS, RECORD_QOS, stamp_to_ns  # noqa: E402
+from rfpt_sim.experiment import ExperimentConfig, run_experiment  # noqa: E402
+from rfpt_sim.plant import GearMotorPlant  # noqa: E402
+from rfpt_sim.run_node import run_closed_loop  # noqa: E402
+from rfpt_sim.sim_node import ns_to_time  # noqa: E402
+
+PY = sys.executable
+
+
+def start(module, *ros_args):
+    cmd = [PY, '-m', module]
+    if ros_args:
+        cmd += ['--ros-args', *ros_args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop(proc, sig=signal.SIGINT):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read() if proc.stdout else ''
+
+
+class Probe:
+    """The test's own node: publishes joint states, collects commands, internals, diagnostics."""
+
+    def __init__(self):
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('test_probe', context=self.ctx)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.js_pub = self.node.create_publisher(JointState, 'joint_states', LOOP_QOS)
+        self.commands = {}
+        self.internals = {}
+        self.diags = []
+        self.joint_states = []
+        self.node.create_subscription(JointState, 'rfpt/command', self._cmd, LOOP_QOS)
+        self.node.create_subscription(JointState, 'rfpt/internals', self._int, RECORD_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diags.append, 10)
+        self.node.create_subscription(JointState, 'joint_states', self._js, LOOP_QOS)
+
+    def _cmd(self, msg):
+        self.commands[stamp_to_ns(msg.header.stamp)] = msg.effort[0]
+
+    def _int(self, msg):
+        self.internals[stamp_to_ns(msg.header.stamp)] = dict(zip(msg.name, msg.position))
+
+    def _js(self, msg):
+        self.joint_states.append((time.monotonic(), list(msg.effort)))
+
+    def spin_until(self, cond, timeout_s=10.0):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+            if cond():
+                return True
+        return False
+
+    def wait_for_controller(self):
+        assert self.spin_until(lambda: self.node.count_subscribers('joint_states') >= 2, 30), 'no controller'
+
+    def send(self, stamp_ns, q, applied, retries=50):
+        """Publish a joint state until its command arrives; return the command."""
+        msg = JointState(name=['motor'], position=[q], effort=[applied])
+        msg.header.stamp = ns_to_time(stamp_ns)
+        for _ in range(retries):
+            self.js_pub.publish(msg)
+            if self.spin_until(lambda: stamp_ns in self.commands, 0.2):
+                return self.commands[stamp_ns]
+        raise AssertionError(f'no command for stamp {stamp_ns}')
+
+    def params(self, remote='controller'):
+        client = AsyncParameterClient(self.node, remote)
+        assert client.wait_for_services(timeout_sec=10)
+        return client
+
+    def call(self, future):
+        assert self.spin_until(future.done, 10), 'service call timed out'
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def probe():
+    p = Probe()
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def controller():
+    proc = start('rfpt_controller.controller_node', '-p', 'deformation_start_step:=20',
+                 '-p', 'multistep_start_step:=40', '-p', 'joint_state_timeout_s:=5.0')
+    yield proc
+    stop(proc)
+
+
+def test_node_matches_core_step_by_step_and_retunes_at_a_step_boundary(probe, controller):
+    """Closed loop through the node: every command equals the core's, before and after a retune."""
+    probe.wait_for_controller()
+    ref = RfptController({'deformation_start_step': 20, 'multistep_start_step': 40})
+    plant = GearMotorPlant({'spring_enabled': True})
+    client = probe.params()
+    for k in range(80):
+        if k == 50:
+            res = probe.call(client.set_parameters([Parameter('lambda_per_s', value=20.0)]))
+            assert res.results[0].successful, res.results[0].reason
+            ref.set_params({'lambda_per_s': 20.0})
+        stamp = k * 1_000_000
+        q, applied = plant.measured_position_rad(), plant.applied_pwm
+        pwm = probe.send(stamp, q, applied)
+        want = ref.step(stamp * 1e-9, q, applied)
+        assert pwm == want, f'step {k}: node {pwm} != core {want}'
+        plant.step(pwm)
+    assert probe.spin_until(lambda: 79 * 1_000_000 in probe.internals, 5)
+    last = probe.internals[79 * 1_000_000]
+    assert last['iterations'] == 3.0 and last['e_rad'] == pytest.approx(ref.e_rad)
+
+
+def test_rejected_parameter_keeps_old_value_with_reason(probe, controller):
+    probe.wait_for_controller()
+    client = probe.params()
+    for bad, needle in ((Parameter('lambda_per_s', value=-3.0), 'lambda_per_s'),
+                        (Parameter('steps', value=99), 'steps'),
+                        (Parameter('hammerstein_na', value=4), 'read-only'),
+                        (Parameter('lambda_per_s', value='fast'), '')):
+        res = probe.call(client.set_parameters([bad]))
+        assert not res.results[0].successful
+        assert needle in res.results[0].reason
+    got = probe.call(client.get_parameters(['lambda_per_s', 'steps', 'hammerstein_na']))
+    assert [v.double_value for v in got.values[:1]] == [15.0]
+    assert [v.integer_value for v in got.values[1:]] == [3, 3]
+
+
+def test_descriptors_carry_ranges(probe, controller):
+    probe.wait_for_controller()
+    client = probe.params()
+    res = probe.call(client.describe_parameters(['lambda_per_s', 'steps', 'hammerstein_n', 'b_c']))
+    lam, steps, n, b_c = res.descriptors
+    assert lam.floating_point_range[0].from_value == 0.0 and lam.floating_point_range[0].to_value == 200.0
+    assert '1/s' in lam.description
+    assert (steps.integer_range[0].from_value, steps.integer_range[0].to_value) == (1, 10)
+    assert n.read_only
+    assert '-1.0' in b_c.additional_constraints
+
+
+def test_nan_joint_state_commands_zero_and_reports_error(probe, controller):
+    probe.wait_for_controller()
+    q0 = 4 * math.pi
+    for k in range(5):
+        probe.send(k * 1_000_000, q0, 0.0)
+    assert probe.send(5_000_000, math.nan, 0.0) == 0.0
+    assert probe.send(6_000_000, q0, math.inf) == 0.0
+    assert probe.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR for d in probe.diags for s in d.status), 5)
+    # sane data again: the controller resumes
+    assert math.isfinite(probe.send(7_000_000, q0 - 0.01, 0.0))
+    assert probe.send(7_000_000, q0 - 0.01, 0.0) != 0.0
+
+
+def test_lockstep_run_equals_offline_experiment():
+    cfg = ExperimentConfig(seconds=2.0)
+    cfg.plant['spring_enabled'] = True
+    cfg.controller.update(deformation_start_step=500, multistep_start_step=1000)
+    live = run_closed_loop(cfg, 'lockstep', int(os.environ['ROS_DOMAIN_ID']), progress=False)
+    offline = run_experiment(cfg, keep_series=False)
+    assert live['missing_internals'] == 0 and live['steps_run'] == 2000
+    for key in ('e_max', 'mu_e', 'sigma_e'):
+        assert live[key] == pytest.approx(offline[key], rel=1e-9), key
+
+
+def test_realtime_sim_zeroes_pwm_when_the_controller_stops(probe):
+    sim = start('rfpt_sim.sim_node', '-p', 'mode:=realtime', '-p', 'command_timeout_s:=0.1')
+    ctrl = start('rfpt_controller.controller_node', '-p', 'deformation_start_step:=0')
+    try:
+        assert probe.spin_until(lambda: any(abs(e[0]) > 0 for _, e in probe.joint_states if e), 30), \
+            'controller never drove the plant'
+        stop(ctrl, signal.SIGKILL)
+        t_kill = time.monotonic()
+        probe.joint_states.clear()
+        probe.spin_until(lambda: False, 0.6)
+        after = [(t - t_kill, e[0]) for t, e in probe.joint_states if e]
+        assert after, 'sim stopped publishing'
+        # PWM 0 within the 100 ms timeout (plus DDS delivery and a tick), and it stays 0
+        late = [pwm for dt, pwm in after if dt > 0.15]
+        assert late and all(pwm == 0.0 for pwm in late)
+    finally:
+        stop(ctrl, signal.SIGKILL)
+        stop(sim)
