@@ -1,0 +1,73 @@
+"""Parameters of the serial bridge node (``rfpt_bridge.bridge_node``), one declaration each.
+
+Plain Python (no rclpy), like :mod:`rfpt_sim.params`: the same :class:`ParamTable` gives the ROS
+descriptors, the range checks and the table in ``docs/BENCH.md``. Structural values (port, joint,
+encoder scale, start-up behaviour) are read-only once the node runs; the limits and timeouts can be
+changed at run time (``ros2 param set``) and take effect with the next command or telemetry frame.
+"""
+from __future__ import annotations
+
+import math
+
+from rfpt_controller.paramspec import ParamSpec, ParamTable
+
+P = ParamSpec
+
+
+def _check_backoff(v: dict) -> str | None:
+    if v['reconnect_backoff_max_s'] < v['reconnect_backoff_min_s']:
+        return (f"reconnect_backoff_max_s: must be >= reconnect_backoff_min_s "
+                f"({v['reconnect_backoff_min_s']}), got {v['reconnect_backoff_max_s']}")
+    return None
+
+
+def _check_silence(v: dict) -> str | None:
+    if v['telemetry_lost_s'] < v['telemetry_stale_s']:
+        return (f"telemetry_lost_s: must be >= telemetry_stale_s ({v['telemetry_stale_s']}), "
+                f"got {v['telemetry_lost_s']}")
+    return None
+
+
+BRIDGE_PARAMS = ParamTable('Serial bridge node (rfpt_bridge.bridge_node)', [
+    P('port', str, '/dev/ttyACM0', '', 'Serial port path of the Teensy; prefer the stable '
+      '/dev/serial/by-id/usb-Teensyduino_USB_Serial_<serial>-if00 link (or the emulator link)',
+      read_only=True),
+    P('baud_rate', int, 115200, 'bit/s', 'Baud rate passed to the port (USB CDC ignores it)',
+      min=1200, max=12_000_000, read_only=True),
+    P('reconnect_backoff_min_s', float, 0.05, 's', 'First wait before reopening a failed port; '
+      'doubles per failed attempt', min=0.001, max=60.0),
+    P('reconnect_backoff_max_s', float, 1.0, 's', 'Upper bound of the reopen wait', min=0.001,
+      max=600.0),
+    P('hello_timeout_s', float, 0.2, 's', 'Wait this long for the HELLO_ACK before retrying the HELLO '
+      '(PROTOCOL §7)', min=0.01, max=10.0),
+    P('hello_retries', int, 5, '', 'HELLOs sent per connection attempt before the port is closed '
+      'and reopened with backoff', min=1, max=100),
+    P('telemetry_stale_s', float, 0.05, 's', 'No telemetry for this long: link reported stale '
+      '(WARN), commands are no longer forwarded', min=0.002, max=60.0),
+    P('telemetry_lost_s', float, 0.5, 's', 'No telemetry for this long: the port is closed and '
+      'reopened (new session, board comes back DISARMED)', min=0.01, max=600.0),
+    P('command_stale_s', float, 0.01, 's', 'A command answering a telemetry frame received longer '
+      'ago than this is dropped (counted), never sent', min=0.0005, max=1.0),
+    P('pwm_limit', int, 255, 'PWM', 'Commands whose rounded magnitude exceeds this are refused '
+      '(counted, never sent); the MCU clamps to 255 on its own', min=0, max=255),
+    P('joint_name', str, 'motor', '', 'Joint name in joint_states; commands naming other joints '
+      'only are refused', read_only=True),
+    P('counts_per_rev', int, 8384, 'counts/rev', 'Quadrature counts per output revolution '
+      '(FIT0185: 16 PPR x 131 x 4)', min=1, max=10_000_000, read_only=True),
+    P('initial_position_rad', float, 4.0 * math.pi, 'rad', 'Position at encoder count 0 (the MCU '
+      'counts from 0 at boot; the run starts on the trajectory, q(0) = 4π)', min=-1e6, max=1e6,
+      read_only=True),
+    P('arm_on_start', bool, False, '', 'Send ARM once after the first successful HELLO. Never '
+      're-armed automatically after a reconnect: the board stays DISARMED until ~/arm',
+      read_only=True),
+    P('stamp_map_size', int, 256, '', 'Joint-state stamps remembered for matching commands to '
+      'telemetry seq numbers (256 = 256 ms at 1 kHz)', min=8, max=65536, read_only=True),
+    P('diagnostics_period_s', float, 1.0, 's', 'Period of /diagnostics', min=0.01, max=60.0,
+      read_only=True),
+    P('arm_timeout_s', float, 0.2, 's', '~/arm and ~/disarm wait this long for telemetry showing '
+      'the new state', min=0.005, max=10.0),
+    P('write_timeout_s', float, 0.005, 's', 'A write that blocks longer is abandoned (counted); '
+      'the link is not torn down for it', min=0.0001, max=1.0, read_only=True),
+    P('summary_file', str, '', '', 'Write a JSON summary of the link counters here at exit; '
+      'empty: none', read_only=True),
+], checks=(_check_backoff, _check_silence))

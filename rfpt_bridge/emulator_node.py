@@ -1,0 +1,888 @@
+"""Emulated Teensy board (``rfpt-emulator``): the real firmware logic on a pseudo-terminal.
+
+The bridge opens the emulator's pseudo-terminal exactly as it opens the Teensy's
+``/dev/ttyACM*`` and cannot tell the two apart: the bytes on the wire come from the firmware's own
+C++ core (``firmware/rfpt_fw_core``, built for the host into ``build/firmware-host/librfpt_fw.so``
+by ``scripts/build-firmware-host.sh`` and driven through :class:`rfpt_bridge.fw_core.FirmwareCore`),
+and the motor behind it is :class:`rfpt_sim.plant.GearMotorPlant`.
+
+This is a plain process, not a ROS node (no rclpy): ``rfpt-emulator`` / ``ros2 run rfpt_testbench
+emulator`` / ``python -m rfpt_bridge.emulator_node``. It prints ``rfpt-emulator: port <slave>``
+(and the link path) on stdout once the pseudo-terminal is up, then runs until SIGINT/SIGTERM or
+``--seconds``, and prints a JSON summary (``rfpt-emulator: summary {...}``) at exit.
+
+Tick (1 kHz, one thread, absolute deadlines ``t_k = t_0 + k·1 ms`` on the monotonic clock; a
+late tick is run at once and counted, so the plant never loses time):
+
+1. read the bytes the host wrote since the last tick (non-blocking), apply the host→MCU fault
+   injection, feed them to the firmware (``feed_rx``);
+2. set the encoder count from the plant (``set_encoder(plant.encoder_counts())``);
+3. ``tick(t_us)`` with the emulated ``micros()`` ``t_us = t_us_start + k·1000`` (mod 2³²): the
+   MCU clock *is* the plant clock, so a late tick on the host never distorts the physics;
+4. step the plant for 1 ms with ``fw.pwm_applied()`` (zero-order hold, PROTOCOL §6);
+5. write ``fw.take_tx()`` (HELLO_ACK, PONG, TLM) to the pseudo-terminal after the MCU→host fault
+   injection.
+
+DTR (PROTOCOL §7): a pseudo-terminal has no modem lines, so "the host has the port open" is read
+from the master: Linux reports ``POLLHUP`` on the master while no process holds the slave open.
+A host closing the port therefore disarms the emulated board exactly like a DTR drop.
+
+Fault injection (constructor of :class:`FaultConfig` / CLI flags):
+
+- ``--drop-p P``: drop each byte with probability P; ``--corrupt-p P``: flip one random bit of each
+  byte with probability P; ``--delay-ms D``: deliver bytes D ms late. ``--fault-direction``
+  (``both``, ``to_host``, ``to_mcu``) and the window ``--fault-start-s``/``--fault-stop-s``
+  (seconds since start) select where and when. Seeded (``--seed``).
+- ``--freeze-at-s T --freeze-for-s D`` (or SIGUSR2 at any time, for D s): the board hangs — no
+  ticks, no bytes read or written; the plant keeps running with the PWM the hung MCU left on its
+  output pin (as real hardware would; that is what the hardware e-stop is for). When it resumes,
+  the firmware sees a tick gap (TICK_OVERRUN) and its watchdog latches FAULT if it was ARMED.
+- ``--vanish-at-s T --vanish-for-s D`` (or SIGUSR1, for D s): the port disappears — the master is
+  closed (the host sees a hang-up / read error), the link path is removed, and after D s a new
+  pseudo-terminal is opened and the link path points to it. The MCU keeps running (externally
+  powered board; it sees DTR drop → DISARMED); ``--reboot-on-vanish`` instead boots a fresh
+  firmware instance (USB-powered board), whose counters and clock restart.
+
+Use from another program (e.g. ``rfpt-run --plant emulator``)::
+
+    proc = start_emulator_process({'spring_enabled': True}, '/tmp/rfpt-tty')
+    # then start the bridge with --ros-args -p port:=/tmp/rfpt-tty (see bridge_node)
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import errno
+import json
+import math
+import os
+import random
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tty
+from dataclasses import asdict, dataclass
+from typing import Deque, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+from rfpt_controller.paramspec import ParamError
+from rfpt_sim.params import PLANT_PARAMS
+from rfpt_sim.plant import GearMotorPlant
+
+from .fw_core import FirmwareCore, FirmwareLibraryNotFound
+
+__all__ = ['FaultConfig', 'ByteFaulter', 'PtyPort', 'BoardEmulator', 'start_emulator_process',
+           'wait_for_port', 'main']
+
+TICK_NS = 1_000_000
+TICK_US = 1000
+#: Bytes the emulated USB endpoint buffers towards a host that does not read; more is dropped.
+TX_BACKLOG_MAX = 16384
+#: A tick more than this many periods behind the schedule resets the schedule (process stopped).
+RESYNC_TICKS = 1000
+PREFIX = 'rfpt-emulator:'
+
+
+@dataclass
+class FaultConfig:
+    """Fault injection settings of the emulated board.
+
+    Parameters
+    ----------
+    drop_p : float
+        Probability that a byte is dropped, in [0, 1].
+    corrupt_p : float
+        Probability that a byte gets one random bit flipped, in [0, 1].
+    delay_s : float
+        Extra latency of every byte, s (>= 0).
+    direction : str
+        Where drop/corrupt/delay apply: ``'both'``, ``'to_host'`` (MCU→host) or ``'to_mcu'``.
+    start_s, stop_s : float
+        Byte faults are active for ``start_s <= t < stop_s`` (seconds since the emulator
+        started); ``stop_s = inf`` keeps them on.
+    freeze_at_s, freeze_for_s : float
+        Hang the board at ``freeze_at_s`` (``inf``: never; SIGUSR2 also triggers) for
+        ``freeze_for_s`` seconds.
+    vanish_at_s, vanish_for_s : float
+        Remove the port at ``vanish_at_s`` (``inf``: never; SIGUSR1 also triggers) and bring a new
+        one up after ``vanish_for_s`` seconds.
+    reboot_on_vanish : bool
+        Boot a fresh firmware instance when the port vanishes (USB-powered board).
+    seed : int
+        Seed of the fault RNG.
+
+    Raises
+    ------
+    ValueError
+        On a value out of range.
+    """
+
+    drop_p: float = 0.0
+    corrupt_p: float = 0.0
+    delay_s: float = 0.0
+    direction: str = 'both'
+    start_s: float = 0.0
+    stop_s: float = math.inf
+    freeze_at_s: float = math.inf
+    freeze_for_s: float = 0.5
+    vanish_at_s: float = math.inf
+    vanish_for_s: float = 1.0
+    reboot_on_vanish: bool = False
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ('drop_p', 'corrupt_p'):
+            v = float(getattr(self, name))
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f'{name} must be in [0, 1], got {v!r}')
+            setattr(self, name, v)
+        for name in ('delay_s', 'freeze_for_s', 'vanish_for_s', 'start_s'):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0, got {v!r}')
+            setattr(self, name, v)
+        for name in ('stop_s', 'freeze_at_s', 'vanish_at_s'):
+            v = float(getattr(self, name))
+            if math.isnan(v) or v < 0.0:
+                raise ValueError(f'{name} must be >= 0 (inf: never), got {v!r}')
+            setattr(self, name, v)
+        if self.direction not in ('both', 'to_host', 'to_mcu'):
+            raise ValueError(f"direction must be 'both', 'to_host' or 'to_mcu', got {self.direction!r}")
+
+    def applies(self, to_host: bool) -> bool:
+        """Whether byte faults apply in this direction."""
+        return self.direction == 'both' or (self.direction == 'to_host') == to_host
+
+    @property
+    def byte_faults(self) -> bool:
+        """Any byte fault (drop, corrupt, delay) configured."""
+        return self.drop_p > 0.0 or self.corrupt_p > 0.0 or self.delay_s > 0.0
+
+
+class ByteFaulter:
+    """Drops and bit-flips bytes of a stream with given per-byte probabilities.
+
+    Draws the distance to the next faulty byte from the geometric distribution instead of one
+    random number per byte, so a clean stream costs almost nothing.
+
+    Parameters
+    ----------
+    drop_p, corrupt_p : float
+        Per-byte probabilities (each byte is first tested for drop, then for corruption).
+    rng : random.Random
+        Seeded generator.
+    """
+
+    def __init__(self, drop_p: float, corrupt_p: float, rng: random.Random) -> None:
+        self.drop_p = drop_p
+        self.corrupt_p = corrupt_p
+        self.rng = rng
+        self.dropped = 0
+        self.corrupted = 0
+        self._next_drop = self._draw(drop_p)
+        self._next_corrupt = self._draw(corrupt_p)
+
+    def _draw(self, p: float) -> float:
+        if p <= 0.0:
+            return math.inf
+        if p >= 1.0:
+            return 0
+        # bytes to skip before the next event: geometric, P(k) = (1-p)^k p
+        return int(math.log(1.0 - self.rng.random()) / math.log1p(-p))
+
+    def apply(self, data: bytes) -> bytes:
+        """Return ``data`` with the faults applied (same order, possibly shorter).
+
+        Parameters
+        ----------
+        data : bytes
+            A chunk of the stream.
+
+        Returns
+        -------
+        bytes
+            The faulty chunk.
+        """
+        n = len(data)
+        if n == 0 or (self._next_drop >= n and self._next_corrupt >= n):
+            self._next_drop -= n
+            self._next_corrupt -= n
+            return data
+        out = bytearray()
+        for b in data:
+            if self._next_drop == 0:
+                self._next_drop = self._draw(self.drop_p)
+                self.dropped += 1
+                self._next_corrupt -= 1 if self._next_corrupt > 0 else 0
+                continue
+            self._next_drop -= 1
+            if self._next_corrupt == 0:
+                b ^= 1 << self.rng.randrange(8)
+                self.corrupted += 1
+                self._next_corrupt = self._draw(self.corrupt_p)
+            else:
+                self._next_corrupt -= 1
+            out.append(b)
+        return bytes(out)
+
+
+class PtyPort:
+    """The emulated USB serial port: a pseudo-terminal master, with an optional stable link path.
+
+    Parameters
+    ----------
+    link_path : str, optional
+        Symlink (like ``/dev/serial/by-id/...``) kept pointing at the current slave device.
+    port_file : str, optional
+        File rewritten with the slave path every time a pseudo-terminal opens.
+    """
+
+    def __init__(self, link_path: Optional[str] = None, port_file: Optional[str] = None) -> None:
+        self.link_path = link_path
+        self.port_file = port_file
+        self.master: Optional[int] = None
+        self.slave_name = ''
+        self._poll: Optional[select.poll] = None
+        self.opens = 0
+
+    def open(self) -> str:
+        """Create a new pseudo-terminal (raw mode) and publish its path.
+
+        Returns
+        -------
+        str
+            The slave device path, e.g. ``/dev/pts/5``.
+        """
+        master, slave = os.openpty()
+        try:
+            tty.setraw(slave)  # no echo, no CR/LF mapping before the host configures the port
+            name = os.ttyname(slave)
+        finally:
+            os.close(slave)  # the host opens it by path; while nobody has it, POLLHUP = no DTR
+        os.set_blocking(master, False)
+        self.master = master
+        self.slave_name = name
+        self._poll = select.poll()
+        self._poll.register(master, select.POLLIN | select.POLLHUP)
+        if self.link_path:
+            tmp = f'{self.link_path}.tmp{os.getpid()}'
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            os.symlink(name, tmp)
+            os.replace(tmp, self.link_path)
+        if self.port_file:
+            tmp = f'{self.port_file}.tmp{os.getpid()}'
+            with open(tmp, 'w', encoding='utf-8') as fh:
+                fh.write(name + '\n')
+            os.replace(tmp, self.port_file)
+        self.opens += 1
+        return name
+
+    def close(self) -> None:
+        """Close the master (the host sees a hang-up) and remove the link path (idempotent)."""
+        if self.link_path:
+            try:
+                if os.path.islink(self.link_path) and os.readlink(self.link_path) == self.slave_name:
+                    os.unlink(self.link_path)
+            except OSError:
+                pass
+        if self.master is not None:
+            try:
+                os.close(self.master)
+            except OSError:
+                pass
+            self.master = None
+            self._poll = None
+
+    @property
+    def is_open(self) -> bool:
+        """A pseudo-terminal exists."""
+        return self.master is not None
+
+    def host_connected(self) -> bool:
+        """True while some process holds the slave open (the emulated DTR)."""
+        if self._poll is None:
+            return False
+        for _fd, ev in self._poll.poll(0):
+            if ev & select.POLLHUP:
+                return False
+        return True
+
+    def read(self) -> bytes:
+        """All bytes the host has written so far (non-blocking; ``b''`` when none or no host)."""
+        if self.master is None:
+            return b''
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(self.master, 4096)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                if exc.errno == errno.EIO:  # no host on the slave side
+                    break
+                raise
+            if not chunk:
+                break
+            chunks.append(chunk)
+            if len(chunk) < 4096:
+                break
+        return b''.join(chunks)
+
+    def write(self, data: bytes) -> int:
+        """Write as much of ``data`` as the pseudo-terminal takes now.
+
+        Returns
+        -------
+        int
+            Bytes written (0 when the buffer is full or no host).
+        """
+        if self.master is None or not data:
+            return 0
+        try:
+            return os.write(self.master, data)
+        except BlockingIOError:
+            return 0
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.EAGAIN):
+                return 0
+            raise
+
+
+class _DelayLine:
+    """Bytes in, the same bytes out ``delay_ns`` later."""
+
+    def __init__(self, delay_ns: int) -> None:
+        self.delay_ns = delay_ns
+        self._q: Deque[Tuple[int, bytes]] = collections.deque()
+
+    def push(self, now_ns: int, data: bytes) -> None:
+        if data:
+            self._q.append((now_ns + self.delay_ns, data))
+
+    def pop_due(self, now_ns: int) -> bytes:
+        out = []
+        q = self._q
+        while q and q[0][0] <= now_ns:
+            out.append(q.popleft()[1])
+        return b''.join(out)
+
+    def clear(self) -> None:
+        self._q.clear()
+
+
+def _reduce_timer_slack() -> None:
+    """Ask Linux for 1 µs timer slack on this thread (default 50 µs) so sleeps end on time."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, ns
+    except (OSError, AttributeError):
+        pass
+
+
+class BoardEmulator:
+    """Firmware core + plant + pseudo-terminal, ticked at 1 kHz (see the module docstring).
+
+    Parameters
+    ----------
+    plant_params : mapping, optional
+        Overrides of :data:`rfpt_sim.params.PLANT_PARAMS` (validated; ``dt_s`` must be 1 ms).
+    link_path : str, optional
+        Stable symlink to the pseudo-terminal slave (what the bridge's ``port`` points at).
+    port_file : str, optional
+        File that receives the slave path.
+    faults : FaultConfig, optional
+        Fault injection; default none.
+    fw_lib : path-like, optional
+        ``librfpt_fw.so``; default :func:`rfpt_bridge.fw_core.default_library_path`.
+    t_us_start : int, optional
+        Emulated ``micros()`` at the first tick (to exercise the 2³² wrap).
+    log : callable, optional
+        ``log(str)`` for status lines; default print to stdout.
+
+    Raises
+    ------
+    ParamError
+        If a plant parameter is invalid or ``dt_s`` is not the 1 ms tick.
+    FirmwareLibraryNotFound
+        If the firmware library has not been built.
+    """
+
+    def __init__(self, plant_params: Optional[Mapping[str, object]] = None, *,
+                 link_path: Optional[str] = None, port_file: Optional[str] = None,
+                 faults: Optional[FaultConfig] = None, fw_lib=None, t_us_start: int = 0,
+                 log=None) -> None:
+        params = PLANT_PARAMS.validate(dict(plant_params or {}))
+        if abs(params['dt_s'] - TICK_US * 1e-6) > 1e-12:
+            raise ParamError('dt_s', f"the emulated board ticks every {TICK_US} us; got {params['dt_s']}")
+        self.plant = GearMotorPlant(params)
+        self.faults = faults or FaultConfig()
+        self.fw_lib = fw_lib
+        self.fw = FirmwareCore(fw_lib, host_connected=False)
+        self.port = PtyPort(link_path, port_file)
+        self.t_us_start = int(t_us_start) & 0xFFFFFFFF
+        self._log = log or (lambda s: print(f'{PREFIX} {s}', flush=True))
+        rng = random.Random(self.faults.seed)
+        f = self.faults
+        self._fault_rx = ByteFaulter(f.drop_p, f.corrupt_p, rng) if f.applies(False) else None
+        self._fault_tx = ByteFaulter(f.drop_p, f.corrupt_p, rng) if f.applies(True) else None
+        delay_ns = int(round(f.delay_s * 1e9))
+        self._delay_rx = _DelayLine(delay_ns if f.applies(False) else 0)
+        self._delay_tx = _DelayLine(delay_ns if f.applies(True) else 0)
+        self._tx_backlog = bytearray()
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._lock = threading.Lock()
+        self._vanish_request: Optional[float] = None
+        self._freeze_request: Optional[float] = None
+        self.k = 0
+        self.counters: Dict[str, int] = {
+            'ticks': 0, 'fw_ticks': 0, 'deadline_misses': 0, 'resyncs': 0, 'rx_bytes': 0,
+            'tx_bytes': 0, 'tx_backlog_dropped_bytes': 0, 'freezes': 0, 'vanishes': 0,
+            'reboots': 0, 'host_connects': 0, 'host_disconnects': 0}
+        self._host = False
+        self.pwm_trace: Optional[List[Tuple[int, int]]] = None
+
+    # ------------------------------------------------------------------ control
+    def start(self) -> str:
+        """Open the pseudo-terminal and start the 1 kHz thread.
+
+        Returns
+        -------
+        str
+            The slave path.
+        """
+        name = self.port.open()
+        self._announce()
+        self._thread = threading.Thread(target=self._run, name='emulator-1kHz', daemon=True)
+        self._thread.start()
+        return name
+
+    def stop(self) -> None:
+        """Stop the tick thread, close the port and the firmware (idempotent)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        self.port.close()
+
+    def wait(self, timeout_s: Optional[float] = None) -> bool:
+        """Block until stopped; True if stopped."""
+        return self._stop.wait(timeout_s)
+
+    def request_vanish(self, duration_s: Optional[float] = None) -> None:
+        """Make the port vanish now (thread/signal safe) for ``duration_s`` (default config)."""
+        self._vanish_request = self.faults.vanish_for_s if duration_s is None else float(duration_s)
+
+    def request_freeze(self, duration_s: Optional[float] = None) -> None:
+        """Hang the board now (thread/signal safe) for ``duration_s`` (default config)."""
+        self._freeze_request = self.faults.freeze_for_s if duration_s is None else float(duration_s)
+
+    def _announce(self) -> None:
+        link = f' link {self.port.link_path}' if self.port.link_path else ''
+        self._log(f'port {self.port.slave_name}{link}')
+
+    # ------------------------------------------------------------------ tick
+    def _byte_faults_active(self, t_s: float) -> bool:
+        f = self.faults
+        return f.byte_faults and f.start_s <= t_s < f.stop_s
+
+    def tick_io(self, t_us: int, now_ns: int, t_s: float) -> None:
+        """One emulated tick: receive, sample, tick, step the plant, send (module docstring).
+
+        Parameters
+        ----------
+        t_us : int
+            Emulated ``micros()`` of this tick.
+        now_ns : int
+            Monotonic time (delay lines).
+        t_s : float
+            Seconds since start (fault window).
+        """
+        fw, port, plant = self.fw, self.port, self.plant
+        host = port.host_connected()
+        if host != self._host:
+            self._host = host
+            self.counters['host_connects' if host else 'host_disconnects'] += 1
+            if not host:
+                self._tx_backlog.clear()
+                self._delay_tx.clear()
+        fw.set_host_connected(host)
+        faulty = self._byte_faults_active(t_s)
+        rx = port.read()
+        if rx:
+            self.counters['rx_bytes'] += len(rx)
+            if faulty and self._fault_rx is not None:
+                rx = self._fault_rx.apply(rx)
+        if self._delay_rx.delay_ns and faulty:
+            self._delay_rx.push(now_ns, rx)
+            rx = b''
+        rx += self._delay_rx.pop_due(now_ns)
+        if rx:
+            fw.feed_rx(rx)
+        fw.set_encoder(plant.encoder_counts())
+        fw.tick(t_us)
+        self.counters['fw_ticks'] += 1
+        pwm = fw.pwm_applied()
+        plant.step(pwm)
+        if self.pwm_trace is not None:
+            self.pwm_trace.append((t_us, pwm))
+        tx = fw.take_tx()
+        if tx and faulty and self._fault_tx is not None:
+            tx = self._fault_tx.apply(tx)
+        if self._delay_tx.delay_ns and faulty:
+            self._delay_tx.push(now_ns, tx)
+            tx = b''
+        tx += self._delay_tx.pop_due(now_ns)
+        self._send(tx)
+
+    def _send(self, tx: bytes) -> None:
+        backlog = self._tx_backlog
+        if tx:
+            if not self._host:
+                return  # nobody listening: the USB stack discards
+            if len(backlog) + len(tx) > TX_BACKLOG_MAX:
+                self.counters['tx_backlog_dropped_bytes'] += len(tx)
+            else:
+                backlog += tx
+        if backlog:
+            n = self.port.write(bytes(backlog))
+            if n:
+                self.counters['tx_bytes'] += n
+                del backlog[:n]
+
+    def _reboot(self) -> None:
+        self.fw.close()
+        self.fw = FirmwareCore(self.fw_lib, host_connected=False)
+        self.counters['reboots'] += 1
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:  # report and stop; never leave a half-dead board behind
+            self._log(f'error: {type(exc).__name__}: {exc}')
+            self._stop.set()
+
+    def _loop(self) -> None:
+        _reduce_timer_slack()
+        f = self.faults
+        mono = time.monotonic_ns
+        sleep = time.sleep
+        t0 = mono() + TICK_NS
+        base = t0
+        k = 0
+        kbase = 0
+        freeze_until = -1
+        vanish_until = -1
+        freeze_at = f.freeze_at_s
+        vanish_at = f.vanish_at_s
+        c = self.counters
+        while not self._stop.is_set():
+            deadline = base + (k - kbase) * TICK_NS
+            wait = deadline - mono()
+            if wait > 0:
+                sleep(wait * 1e-9)
+            now = mono()
+            late = now - deadline
+            if late > TICK_NS:
+                c['deadline_misses'] += 1
+                if late > RESYNC_TICKS * TICK_NS:
+                    c['resyncs'] += 1
+                    base, kbase = now, k
+            t_s = (now - t0) * 1e-9
+            # scheduled and signalled events
+            req = self._vanish_request
+            if req is not None or (t_s >= vanish_at and vanish_until < 0):
+                self._vanish_request = None
+                if vanish_until < 0:
+                    dur = req if req is not None else f.vanish_for_s
+                    vanish_at = math.inf
+                    vanish_until = now + int(dur * 1e9)
+                    self.port.close()
+                    self._tx_backlog.clear()
+                    self._delay_tx.clear()
+                    self._delay_rx.clear()
+                    c['vanishes'] += 1
+                    self._log(f'port vanished for {dur:g} s')
+                    if f.reboot_on_vanish:
+                        self._reboot()
+            if vanish_until >= 0 and now >= vanish_until:
+                vanish_until = -1
+                self.port.open()
+                self._announce()
+            req = self._freeze_request
+            if req is not None or (t_s >= freeze_at and freeze_until < 0):
+                self._freeze_request = None
+                if freeze_until < 0:
+                    dur = req if req is not None else f.freeze_for_s
+                    freeze_at = math.inf
+                    freeze_until = now + int(dur * 1e9)
+                    c['freezes'] += 1
+                    self._log(f'board frozen for {dur:g} s')
+            if freeze_until >= 0 and now >= freeze_until:
+                freeze_until = -1
+                self._log('board resumed')
+            t_us = (self.t_us_start + k * TICK_US) & 0xFFFFFFFF
+            if freeze_until >= 0:
+                # hung MCU: no tick, no I/O; the output pin keeps its last PWM
+                self.plant.step(self.fw.pwm_applied())
+            elif not self.port.is_open:
+                # port gone: the MCU runs on with DTR low (disarmed, silent)
+                self.fw.set_host_connected(False)
+                self._host = False
+                self.fw.set_encoder(self.plant.encoder_counts())
+                self.fw.tick(t_us)
+                c['fw_ticks'] += 1
+                self.fw.take_tx()
+                self.plant.step(self.fw.pwm_applied())
+            else:
+                self.tick_io(t_us, now, t_s)
+            c['ticks'] += 1
+            k += 1
+            self.k = k
+
+    # ------------------------------------------------------------------ report
+    def summary(self) -> dict:
+        """Counters of the emulator, the firmware and the fault injection.
+
+        Returns
+        -------
+        dict
+            JSON-serialisable summary.
+        """
+        out: dict = dict(self.counters)
+        out['miss_ratio'] = out['deadline_misses'] / max(out['ticks'], 1)
+        out['fw_state'] = self.fw.state()
+        out['fw_faults'] = self.fw.faults()
+        out['fw_pwm'] = self.fw.pwm_applied()
+        out['fw_stats'] = self.fw.stats()
+        out['injected'] = {
+            'rx_dropped': self._fault_rx.dropped if self._fault_rx else 0,
+            'rx_corrupted': self._fault_rx.corrupted if self._fault_rx else 0,
+            'tx_dropped': self._fault_tx.dropped if self._fault_tx else 0,
+            'tx_corrupted': self._fault_tx.corrupted if self._fault_tx else 0}
+        out['faults_config'] = {k: (v if not (isinstance(v, float) and math.isinf(v)) else 'inf')
+                                for k, v in asdict(self.faults).items()}
+        out['position_rad'] = self.plant.measured_position_rad()
+        out['port'] = self.port.slave_name
+        return out
+
+
+# ---------------------------------------------------------------------- process helpers
+def _param_text(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def emulator_command(plant_overrides: Optional[Mapping[str, object]] = None,
+                     link_path: Optional[str] = None,
+                     extra_args: Sequence[str] = ()) -> List[str]:
+    """argv that runs the emulator in a child process with this interpreter.
+
+    Parameters
+    ----------
+    plant_overrides : mapping, optional
+        Plant parameters (validated here, passed as ``--set NAME=VALUE``).
+    link_path : str, optional
+        ``--link`` path.
+    extra_args : sequence of str
+        More CLI flags (fault injection, ``--seconds`` ...).
+
+    Returns
+    -------
+    list of str
+        The command line.
+
+    Raises
+    ------
+    ParamError
+        If a plant override is invalid.
+    """
+    overrides = dict(plant_overrides or {})
+    PLANT_PARAMS.validate(overrides)
+    cmd = [sys.executable, '-m', 'rfpt_bridge.emulator_node']
+    if link_path:
+        cmd += ['--link', str(link_path)]
+    for name, value in overrides.items():
+        cmd += ['--set', f'{name}={_param_text(value)}']
+    cmd += [str(a) for a in extra_args]
+    return cmd
+
+
+def wait_for_port(link_path: str, timeout_s: float = 10.0,
+                  proc: Optional[subprocess.Popen] = None) -> str:
+    """Wait until ``link_path`` resolves to a live pseudo-terminal.
+
+    Parameters
+    ----------
+    link_path : str
+        The emulator's ``--link`` path.
+    timeout_s : float
+        Give up after this long.
+    proc : subprocess.Popen, optional
+        The emulator process; its death ends the wait early.
+
+    Returns
+    -------
+    str
+        The slave path the link points to.
+
+    Raises
+    ------
+    RuntimeError
+        If the process exited or the timeout passed.
+    """
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f'emulator exited with code {proc.returncode} before its port came up')
+        if os.path.exists(link_path):
+            return os.path.realpath(link_path)
+        time.sleep(0.01)
+    raise RuntimeError(f'emulator port {link_path} did not appear within {timeout_s} s')
+
+
+def start_emulator_process(plant_overrides: Optional[Mapping[str, object]], link_path: str,
+                           extra_args: Sequence[str] = (), *, wait_s: float = 10.0,
+                           **popen_kwargs) -> subprocess.Popen:
+    """Start ``rfpt-emulator`` as a child process serving ``link_path``.
+
+    Parameters
+    ----------
+    plant_overrides : mapping or None
+        Plant parameters (``rfpt_sim.params.PLANT_PARAMS`` names), e.g. ``{'spring_enabled': True}``.
+    link_path : str
+        Symlink the emulator keeps pointing at its pseudo-terminal; give it to the bridge as
+        ``--ros-args -p port:=<link_path>``. A stale file there is replaced.
+    extra_args : sequence of str
+        More emulator flags (``--corrupt-p 1e-3``, ``--seconds 30`` ...).
+    wait_s : float, keyword
+        Wait up to this long for the port to come up (0: return at once).
+    **popen_kwargs
+        Passed to :class:`subprocess.Popen` (e.g. ``stdout=subprocess.DEVNULL``).
+
+    Returns
+    -------
+    subprocess.Popen
+        The running emulator. Stop it with ``terminate()`` (SIGTERM: prints its summary, exits 0).
+
+    Raises
+    ------
+    ParamError
+        If a plant override is invalid (before anything is started).
+    RuntimeError
+        If the port does not come up within ``wait_s`` (the process is killed).
+    """
+    cmd = emulator_command(plant_overrides, link_path, extra_args)
+    proc = subprocess.Popen(cmd, **popen_kwargs)
+    if wait_s > 0:
+        try:
+            wait_for_port(link_path, wait_s, proc)
+        except RuntimeError:
+            proc.kill()
+            proc.wait(timeout=5.0)
+            raise
+    return proc
+
+
+# ---------------------------------------------------------------------- CLI
+def _parse_sets(items: Iterable[str]) -> Dict[str, object]:
+    out: Dict[str, object] = {}
+    for item in items:
+        if '=' not in item:
+            raise ParamError(item, 'expected NAME=VALUE')
+        name, value = item.split('=', 1)
+        name = name.strip()
+        if name not in PLANT_PARAMS:
+            raise ParamError(name, f'unknown plant parameter (known: {", ".join(PLANT_PARAMS.names())})')
+        out[name] = PLANT_PARAMS[name].coerce(value)
+    return out
+
+
+def build_arg_parser() -> argparse.ArgumentParser:
+    """The ``rfpt-emulator`` command line."""
+    ap = argparse.ArgumentParser(
+        prog='rfpt-emulator',
+        description='Emulated Teensy 4.0 board: the real firmware core (librfpt_fw.so) driving '
+                    'the rfpt_sim gear-motor plant at 1 kHz on a pseudo-terminal.')
+    ap.add_argument('--link', metavar='PATH', help='symlink kept pointing at the pseudo-terminal '
+                    '(give it to the bridge as port:=PATH)')
+    ap.add_argument('--port-file', metavar='PATH', help='write the slave device path here')
+    ap.add_argument('--seconds', type=float, default=0.0, help='exit after this long (0: run until '
+                    'SIGINT/SIGTERM)')
+    ap.add_argument('--spring', action='store_true', help='attach the eq-29 spring (spring_enabled=true)')
+    ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                    help='plant parameter override (rfpt_sim.params), repeatable')
+    ap.add_argument('--t-us-start', type=int, default=0, help='emulated micros() at the first tick')
+    ap.add_argument('--fw-lib', help='librfpt_fw.so (default: build/firmware-host/ or $RFPT_FW_LIB)')
+    g = ap.add_argument_group('fault injection')
+    g.add_argument('--drop-p', type=float, default=0.0, help='per-byte drop probability')
+    g.add_argument('--corrupt-p', type=float, default=0.0, help='per-byte bit-flip probability')
+    g.add_argument('--delay-ms', type=float, default=0.0, help='extra byte latency, ms')
+    g.add_argument('--fault-direction', choices=('both', 'to_host', 'to_mcu'), default='both')
+    g.add_argument('--fault-start-s', type=float, default=0.0, help='byte faults from this time on')
+    g.add_argument('--fault-stop-s', type=float, default=math.inf, help='byte faults until this time')
+    g.add_argument('--freeze-at-s', type=float, default=math.inf, help='hang the board at this time')
+    g.add_argument('--freeze-for-s', type=float, default=0.5, help='hang duration (also for SIGUSR2)')
+    g.add_argument('--vanish-at-s', type=float, default=math.inf, help='remove the port at this time')
+    g.add_argument('--vanish-for-s', type=float, default=1.0, help='port absence (also for SIGUSR1)')
+    g.add_argument('--reboot-on-vanish', action='store_true', help='fresh firmware when the port vanishes')
+    g.add_argument('--seed', type=int, default=1, help='fault RNG seed')
+    ap.add_argument('--summary-file', help='write the JSON summary here at exit')
+    return ap
+
+
+def main(args=None) -> int:
+    """Entry point of ``rfpt-emulator`` (``args``: argv list without the program name)."""
+    ap = build_arg_parser()
+    ns = ap.parse_args(sys.argv[1:] if args is None else args)
+    try:
+        overrides = _parse_sets(ns.set)
+        if ns.spring:
+            overrides['spring_enabled'] = True
+        faults = FaultConfig(drop_p=ns.drop_p, corrupt_p=ns.corrupt_p, delay_s=ns.delay_ms * 1e-3,
+                             direction=ns.fault_direction, start_s=ns.fault_start_s,
+                             stop_s=ns.fault_stop_s, freeze_at_s=ns.freeze_at_s,
+                             freeze_for_s=ns.freeze_for_s, vanish_at_s=ns.vanish_at_s,
+                             vanish_for_s=ns.vanish_for_s, reboot_on_vanish=ns.reboot_on_vanish,
+                             seed=ns.seed)
+        emu = BoardEmulator(overrides, link_path=ns.link, port_file=ns.port_file, faults=faults,
+                            fw_lib=ns.fw_lib, t_us_start=ns.t_us_start)
+    except (ParamError, ValueError) as exc:
+        print(f'{PREFIX} error: {exc}', file=sys.stderr, flush=True)
+        return 2
+    except FirmwareLibraryNotFound as exc:
+        print(f'{PREFIX} error: {exc}', file=sys.stderr, flush=True)
+        return 2
+
+    def _stop(_signum, _frame):
+        emu._stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGUSR1, lambda *_: emu.request_vanish())
+    signal.signal(signal.SIGUSR2, lambda *_: emu.request_freeze())
+    emu.start()
+    try:
+        emu.wait(ns.seconds if ns.seconds > 0 else None)
+    finally:
+        emu.stop()
+    summary = emu.summary()
+    emu.fw.close()
+    text = json.dumps(summary)
+    if ns.summary_file:
+        with open(ns.summary_file, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+    print(f'{PREFIX} summary {text}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
