@@ -1,0 +1,251 @@
+"""ROS 2 replay node (``rfpt-replay FILE``): republish a recording with its original timing.
+
+The recorded messages are exact CDR, so they are published as they are stored
+(``Publisher.publish(bytes)``, no deserialisation). Timing follows the MCAP ``log_time`` (the
+recorder's receive time, as ``ros2 bag play`` does): message i goes out at
+``start + (log_time_i - log_time_0) / rate``. ``--fast`` publishes as fast as possible instead and
+then, with ``--clock`` implied, publishes ``/clock`` from the recorded header stamps so nodes with
+``use_sim_time`` follow the recording's time (a recorded ``/clock`` topic is replayed as is when
+selected; otherwise one Clock is synthesised each time the header stamps advance).
+
+QoS: ``/joint_states`` and ``/rfpt/command`` best effort, everything else reliable, depth 1000 —
+the same reliability as the live publishers, so the same subscribers connect.
+
+Exit codes: 0 done (or SIGINT), 1 unreadable file, 2 bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from typing import Iterable
+
+import rclpy
+import rclpy.duration
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
+
+from . import cdr
+from .mcap_io import RecordingReader, TruncatedRecordingWarning
+from .recorder_node import BEST_EFFORT_TOPICS, _import_type
+
+#: A message may go out this much before its due time (saves a sleep per message at 1 kHz).
+EARLY_NS = 300_000
+REPLAY_BEST_EFFORT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                    history=HistoryPolicy.KEEP_LAST)
+REPLAY_RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                 history=HistoryPolicy.KEEP_LAST)
+
+
+def scan_topics(path) -> dict:
+    """``{topic: type_name}`` of a recording (reads the file once; tolerates a missing footer)."""
+    reader = RecordingReader(path)
+    for _ in reader.messages(topics=()):
+        pass
+    return dict(reader.topics)
+
+
+class ReplayNode(Node):
+    """Publishers for the recorded topics and a :meth:`play` loop.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The MCAP recording.
+    topics : iterable of str, optional
+        Topics to replay (default: every topic in the file).
+    rate : float
+        Time scale of the original timing (2.0 = twice as fast). Ignored with ``fast``.
+    fast : bool
+        Publish as fast as possible (implies ``clock``).
+    clock : bool
+        Publish ``/clock`` from the recorded header stamps.
+    qos : {'auto', 'reliable', 'best_effort'}
+        Reliability of the publishers; ``auto`` matches the live topics.
+    **kwargs
+        Passed to :class:`rclpy.node.Node`.
+
+    Raises
+    ------
+    ValueError
+        Unknown topic, bad rate, not an MCAP file.
+    """
+
+    def __init__(self, path, topics: Iterable[str] | None = None, *, rate: float = 1.0, fast: bool = False,
+                 clock: bool = False, qos: str = 'auto', node_name: str = 'replay', **kwargs):
+        super().__init__(node_name, **kwargs)
+        if not (rate > 0.0 and rate < float('inf')):
+            raise ValueError(f'rate must be > 0, got {rate}')
+        if qos not in ('auto', 'reliable', 'best_effort'):
+            raise ValueError(f"qos must be auto, reliable or best_effort, got {qos!r}")
+        self.path = path
+        self.rate = float(rate)
+        self.fast = bool(fast)
+        available = scan_topics(path)
+        if topics is None:
+            wanted = list(available)
+        else:
+            wanted = []
+            for item in topics:
+                for word in str(item).replace(',', ' ').split():
+                    word = word if word.startswith('/') else '/' + word
+                    if word not in available:
+                        raise ValueError(f"topic {word!r} is not in {path} (it has: {' '.join(available)})")
+                    if word not in wanted:
+                        wanted.append(word)
+        self.topics = wanted
+        self.publishers_by_topic = {}
+        for topic in wanted:
+            if qos == 'auto':
+                profile = REPLAY_BEST_EFFORT_QOS if topic in BEST_EFFORT_TOPICS else REPLAY_RELIABLE_QOS
+            else:
+                profile = REPLAY_BEST_EFFORT_QOS if qos == 'best_effort' else REPLAY_RELIABLE_QOS
+            self.publishers_by_topic[topic] = self.create_publisher(_import_type(available[topic]), topic, profile)
+        self.synthesise_clock = (clock or fast) and '/clock' not in wanted
+        self.clock_pub = (self.create_publisher(Clock, '/clock', REPLAY_RELIABLE_QOS)
+                          if self.synthesise_clock else None)
+        self.counts = {topic: 0 for topic in wanted}
+        self.clock_count = 0
+        self.truncated = ''
+
+    def wait_for_subscribers(self, timeout_s: float) -> bool:
+        """Wait until every publisher has at least one matched subscription (or the timeout)."""
+        deadline = time.monotonic() + timeout_s
+        pubs = list(self.publishers_by_topic.values())
+        while rclpy.ok():
+            if all(p.get_subscription_count() > 0 for p in pubs):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return False
+
+    def play(self, loop: bool = False) -> dict:
+        """Publish the recording (once, or until SIGINT with ``loop``); return the counts."""
+        t_start = time.monotonic()
+        while rclpy.ok():
+            self._play_once()
+            if not loop:
+                break
+        # let reliable subscribers fetch what they have not acknowledged before the process exits
+        # (at most 1 s in all: a Clock publisher was measured never to report all acked)
+        deadline = time.monotonic() + 1.0
+        for topic, pub in list(self.publishers_by_topic.items()) + [('/clock', self.clock_pub)]:
+            if pub is None or not rclpy.ok() or (topic in BEST_EFFORT_TOPICS and pub is not self.clock_pub):
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                pub.wait_for_all_acked(rclpy.duration.Duration(nanoseconds=int(left * 1e9)))
+            except Exception:
+                pass
+        return {'published': dict(self.counts), 'clock': self.clock_count,
+                'wall_s': time.monotonic() - t_start, 'truncated': self.truncated}
+
+    def _play_once(self) -> None:
+        reader = RecordingReader(self.path)
+        pubs = self.publishers_by_topic
+        counts = self.counts
+        clock_pub = self.clock_pub
+        last_clock = -1
+        mono = time.monotonic_ns
+        scale = 1.0 / self.rate
+        fast = self.fast
+        t0_wall = None
+        log0 = 0
+        ok = rclpy.ok
+        checked = 0
+        for item in reader.messages(self.topics):
+            if not fast:
+                if t0_wall is None:
+                    t0_wall, log0 = mono(), item.log_time_ns
+                due = t0_wall + int((item.log_time_ns - log0) * scale)
+                # up to EARLY_NS early rather than a sleep per message (a sleep overshoots ~0.1 ms)
+                while True:
+                    wait = due - mono()
+                    if wait <= EARLY_NS:
+                        break
+                    time.sleep(min(wait, 50_000_000) * 1e-9)
+                    if not ok():
+                        return
+            else:
+                checked += 1
+                if checked % 1000 == 0 and not ok():
+                    return
+            if clock_pub is not None and item.type_name in (cdr.JOINT_STATE, cdr.DIAGNOSTIC_ARRAY):
+                stamp = item.publish_time_ns
+                if stamp > last_clock:
+                    last_clock = stamp
+                    clock_pub.publish(cdr.encode_clock(stamp))
+                    self.clock_count += 1
+            try:
+                pubs[item.topic].publish(item.data)
+            except Exception:  # context shut down (SIGINT) mid-publish
+                if not ok():
+                    return
+                raise
+            counts[item.topic] += 1
+        if reader.truncated:
+            self.truncated = reader.problem
+            warnings.warn(f'{self.path}: {reader.problem}; replayed up to there', TruncatedRecordingWarning,
+                          stacklevel=2)
+
+
+def main(args=None) -> int:
+    """Entry point of ``replay`` / ``rfpt-replay``."""
+    argv = list(sys.argv[1:] if args is None else args)
+    ap = argparse.ArgumentParser(prog='rfpt-replay', description=__doc__.splitlines()[0])
+    ap.add_argument('file', help='MCAP recording')
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument('--rate', type=float, default=1.0, metavar='R', help='time scale (default 1: original timing)')
+    g.add_argument('--fast', action='store_true', help='as fast as possible, with /clock from the stamps')
+    ap.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to replay (default: all in the file)')
+    ap.add_argument('--loop', action='store_true', help='repeat until SIGINT')
+    ap.add_argument('--clock', action='store_true', help='publish /clock from the recorded stamps')
+    ap.add_argument('--qos', choices=('auto', 'reliable', 'best_effort'), default='auto',
+                    help='publisher reliability (default auto: as the live topics)')
+    ap.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
+                    help='first wait up to S s until every topic has a subscriber')
+    ap.add_argument('--delay', type=float, default=0.2, metavar='S', help='then wait S s (default 0.2)')
+    ns = ap.parse_args(remove_ros_args(['rfpt-replay'] + argv)[1:])
+    rclpy.init(args=['rfpt-replay'] + argv)
+    node = None
+    code = 0
+    try:
+        node = ReplayNode(ns.file, ns.topics, rate=ns.rate, fast=ns.fast, clock=ns.clock, qos=ns.qos)
+        if ns.wait_subscribers > 0 and not node.wait_for_subscribers(ns.wait_subscribers):
+            print(f'rfpt-replay: not every topic has a subscriber after {ns.wait_subscribers} s; playing anyway',
+                  file=sys.stderr, flush=True)
+        if ns.delay > 0:
+            time.sleep(ns.delay)
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', TruncatedRecordingWarning)
+            res = node.play(loop=ns.loop)
+        total = sum(res['published'].values())
+        print(f"rfpt-replay: {ns.file}: {total} messages in {res['wall_s']:.2f} s"
+              + (f", {res['clock']} /clock" if node.synthesise_clock else ''), flush=True)
+        for topic, n in res['published'].items():
+            print(f'  {topic:<18} {n:>7}', flush=True)
+        if res['truncated']:
+            print(f"rfpt-replay: warning: {res['truncated']}; replayed up to there", file=sys.stderr, flush=True)
+    except OSError as exc:
+        print(f'rfpt-replay: error: cannot read {ns.file}: {exc.strerror or exc}', file=sys.stderr, flush=True)
+        code = 1
+    except ValueError as exc:
+        print(f'rfpt-replay: error: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
