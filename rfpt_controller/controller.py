@@ -121,6 +121,8 @@ class RfptController:
         self.y_prev = 0.0
         self.status = STATUS_OK
         self.bad_samples = 0
+        self.gaps_filled = 0
+        self._t_prev = 0.0
         self.deformed[:] = 0.0
         self.forecasts[:] = 0.0
         self.q_n = self.qd_n = self.qdd_n = 0.0
@@ -154,6 +156,12 @@ class RfptController:
         if not self._started:
             self.estimator.reset(q_rad if self._q0 is None else self._q0)
             self._started = True
+            self._t_prev = t_s
+        else:
+            gap = int(round((t_s - self._t_prev) / self.dt_s)) - 1
+            self._t_prev = t_s
+            if gap > 0:
+                self._fill_gap(gap, q_rad, applied_pwm, t_s)
         est = self.estimator
         qd_s, qdd_s = est.update(q_rad)
         if not abs(qdd_s) <= self._qdd_max:
@@ -211,6 +219,29 @@ class RfptController:
         self.status = STATUS_OK
         self.k = k + 1
         return q_cmd
+
+    def _fill_gap(self, missing: int, q_rad: float, applied_pwm: float, t_s: float) -> None:
+        """Samples were lost (a real loop drops some): keep the filters on the δt grid.
+
+        The backward differences (eqs 30-31) and the ARX regressor assume one sample per δt; a
+        2δt step treated as δt would read as a huge acceleration. The missing positions are
+        interpolated linearly and pushed through the estimator, the regressor (with the held
+        command, no RLS update on synthetic data) and the error integral; the schedule counts them.
+        """
+        self.gaps_filled += missing
+        if missing > 100:  # a long outage: restart the derivative history instead
+            self.estimator.reset(q_rad)
+            return
+        est, reg, dt = self.estimator, self.regressor, self.dt_s
+        q_last = est.last_position_rad
+        for i in range(1, missing + 1):
+            q_i = q_last + (q_rad - q_last) * i / (missing + 1)
+            _, qdd_i = est.update(q_i)
+            reg.set_input(applied_pwm)
+            reg.advance(qdd_i)
+            t_i = t_s - (missing + 1 - i) * dt
+            self.kinematic.e_int_rad_s += (self.trajectory.sample(t_i)[0] - q_i) * dt
+            self.k += 1
 
     def _reject(self) -> float:
         self.status = STATUS_BAD_MEASUREMENT

@@ -81,6 +81,7 @@ class ControllerNode(Node):
         self.counts = {'steps': 0, 'duplicates': 0, 'reordered': 0, 'bad_samples': 0, 'stale_events': 0,
                        'malformed': 0}
         self._last_status = 'ok'
+        self.timing = {'max_step_us': 0.0, 'sum_step_us': 0.0, 'max_gap_ms': 0.0}
         self.get_logger().info(
             f"RFPT controller up: s={values['steps']}, Λ={values['lambda_per_s']} 1/s, "
             f"K_c={values['k_c']}, deformation from step {values['deformation_start_step']}, "
@@ -91,10 +92,14 @@ class ControllerNode(Node):
         """Serve ``joint_states`` from this thread until shutdown (see fast_loop_node)."""
         take = self.joint_state_sub.take
         lock = self.lock
+        clock = time.perf_counter
+        timing = self.timing
+        last = None
         while rclpy.ok():
             data = take(0.05)
             if data is None:
                 continue
+            t0 = clock()
             try:
                 msg = decode_joint_state(data)
             except CdrError:
@@ -102,6 +107,13 @@ class ControllerNode(Node):
                 continue
             with lock:
                 self.joint_state_callback(msg)
+            t1 = clock()
+            # loop health: compute time per step and the largest gap between joint states
+            timing['max_step_us'] = max(timing['max_step_us'], (t1 - t0) * 1e6)
+            timing['sum_step_us'] += (t1 - t0) * 1e6
+            if last is not None:
+                timing['max_gap_ms'] = max(timing['max_gap_ms'], (t0 - last) * 1e3)
+            last = t0
 
     def joint_state_callback(self, msg) -> None:
         """Compute and publish the command answering ``msg`` (a decoded JointState)."""
@@ -220,7 +232,9 @@ class ControllerNode(Node):
         vals = dict(self.counts)
         vals.update({'control_step': core.k, 'iterations': core.iterations, 'trace_P': core.rls.trace_p,
                      'rls_guard_resets': core.rls.guard_resets, 'rejected_param_sets': self.params.rejections,
-                     'command_pwm': core.command_pwm})
+                     'command_pwm': core.command_pwm, 'gaps_filled': core.gaps_filled,
+                     'max_step_us': self.timing['max_step_us'], 'max_gap_ms': self.timing['max_gap_ms'],
+                     'mean_step_us': self.timing['sum_step_us'] / max(self.counts['steps'], 1)})
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                      for k, v in vals.items()]
         arr = DiagnosticArray(status=[st])
@@ -248,6 +262,7 @@ def main(args=None):
         spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='controller-executor', daemon=True)
         spinner.start()
         node.run()
+        node.get_logger().info(f'controller stopped: {node.counts}, {node.timing}')
     except StartupParamError as exc:
         print(f'rfpt-controller: error: {exc}', flush=True)
         return 2

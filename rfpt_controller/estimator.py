@@ -56,6 +56,11 @@ class BackwardDifferenceEstimator:
         self.qd_rad_s = 0.0
         self.qdd_rad_s2 = 0.0
 
+    @property
+    def last_position_rad(self) -> float:
+        """The newest position in the history."""
+        return self._q1
+
     def update(self, q_rad: float) -> tuple[float, float]:
         """Take a new position; return the filtered ``(qd_S_rad_s, qdd_S_rad_s2)``."""
         q1, q2, q3 = self._q1, self._q2, self._q3
