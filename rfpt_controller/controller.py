@@ -12,7 +12,7 @@ import numpy as np
 
 from .deformation import deform
 from .estimator import BackwardDifferenceEstimator, tustin_lowpass_coefficients
-from .hammerstein import HammersteinRegressor, RecursiveLeastSquares
+from .hammerstein import HammersteinRegressor, RecursiveLeastSquares, forecast_poly
 from .kinematic import KinematicBlock
 from .params import CONTROLLER_PARAMS
 from .trajectory import CosineTrajectory
@@ -199,10 +199,11 @@ class RfptController:
                 # 4. virtual iterations on the forecast response of the identified model
                 theta = rls.theta
                 base = reg.forecast_base(theta)
+                coeffs = reg.input_coefficients(theta)
                 for j in range(1, iters):
                     q_try = a_m * d_out + b_m
                     q_try = lim if q_try > lim else (-lim if q_try < -lim else q_try)
-                    y_hat = reg.forecast(base, theta, q_try)
+                    y_hat = forecast_poly(base, coeffs, q_try)
                     self.forecasts[j] = y_hat
                     d_out = deform(qdd_des, d_out, y_hat, k_c, b_c, a_c)
                     d[j] = d_out

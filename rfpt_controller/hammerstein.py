@@ -77,12 +77,21 @@ class HammersteinRegressor:
 
     def forecast(self, base: float, theta: np.ndarray, q: float) -> float:
         """Forecast response to candidate command ``q``: ``base + Σ_p Θ[slot_p]·q^p`` (eq 19)."""
-        out = base
-        qp = 1.0
-        for slot in self.input_slots:
-            qp *= q
-            out += theta[slot] * qp
-        return out
+        return forecast_poly(base, self.input_coefficients(theta), q)
+
+    def input_coefficients(self, theta: np.ndarray) -> list:
+        """Θ entries of the newest input slot, p = 1..n, as Python floats (fast scalar maths)."""
+        return [float(theta[slot]) for slot in self.input_slots]
+
+
+def forecast_poly(base: float, coeffs: list, q: float) -> float:
+    """``base + Σ_p coeffs[p-1]·q^p`` — the forecast of eq 19 with the regressor's other slots fixed."""
+    out = base
+    qp = 1.0
+    for c in coeffs:
+        qp *= q
+        out += c * qp
+    return out
 
 
 class RecursiveLeastSquares:
@@ -157,17 +166,19 @@ class RecursiveLeastSquares:
         """
         P, p_psi, g = self.P, self._p_psi, self._gain
         lam = self.forgetting
-        np.dot(P, psi, out=p_psi)
+        dot = np.dot
+        dot(P, psi, out=p_psi)
         # eq 26 (corrected): g = P ψ / (λ + ψᵀ P ψ)
-        np.divide(p_psi, lam + float(psi @ p_psi), out=g)
+        den = lam + float(dot(psi, p_psi))
+        np.multiply(p_psi, 1.0 / den, out=g)
         # eq 19/25: prediction error ε = y - ψᵀ Θ
-        err = y - float(psi @ self.theta)
+        err = y - float(dot(psi, self.theta))
         # eq 25: Θ ← Θ + g ε
         self.theta += err * g
         # eq 26 (corrected): P ← (P - g ψᵀ P) / λ   (P symmetric, so ψᵀP = (Pψ)ᵀ)
         np.outer(g, p_psi, out=self._outer)
         P -= self._outer
-        trace = self.trace_p - float(g @ p_psi)
+        trace = self.trace_p - float(dot(g, p_psi))
         if lam != 1.0:
             P /= lam
             trace /= lam

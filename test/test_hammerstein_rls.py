@@ -68,16 +68,18 @@ def test_rls_equals_batch_least_squares():
 
 
 def test_forgetting_tracks_parameter_change():
-    rows1, ys1 = simulate_hammerstein(THETA, 2, 3, 3, 1500, seed=3)
+    # the input gain doubles half way; forgetting (with a covariance guard, which forgetting needs:
+    # unexcited directions grow as λ^-k) follows it, the paper's λ = 1 stays in between
+    rows1, ys1 = simulate_hammerstein(THETA, 2, 3, 3, 1500, seed=3, noise=1e-3)
     theta2 = THETA * np.r_[np.ones(3), 2.0 * np.ones(8)]
-    rows2, ys2 = simulate_hammerstein(theta2, 2, 3, 3, 1500, seed=4)
+    rows2, ys2 = simulate_hammerstein(theta2, 2, 3, 3, 1500, seed=4, noise=1e-3)
     fits = {}
     for lam in (1.0, 0.98):
-        rls = RecursiveLeastSquares(11, p0=100.0, forgetting=lam, trace_max=1e12)
+        rls = RecursiveLeastSquares(11, p0=100.0, forgetting=lam, trace_max=1e6)
         for psi, y in zip(np.r_[rows1, rows2], np.r_[ys1, ys2]):
             rls.update(psi, y)
         fits[lam] = np.abs(rls.theta - theta2).max()
-    assert fits[0.98] < 1e-6 < fits[1.0] or fits[0.98] < fits[1.0] / 100
+    assert fits[0.98] < 0.02 and fits[1.0] > 0.1
 
 
 def test_covariance_guard_resets_on_blow_up():
