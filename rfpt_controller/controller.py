@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import numpy as np
 
 from .deformation import deform
 from .estimator import BackwardDifferenceEstimator, tustin_lowpass_coefficients
@@ -60,8 +59,8 @@ class RfptController:
         a, b = tustin_lowpass_coefficients(p['filter_cutoff_hz'], self.dt_s)
         self.estimator = BackwardDifferenceEstimator(self.dt_s, a, b)
         self.kinematic = KinematicBlock(p['lambda_per_s'], self.dt_s)
-        self.deformed = np.zeros(MAX_STEPS)     # D_1 .. D_s of the last step
-        self.forecasts = np.zeros(MAX_STEPS)    # ŷ used for D_2 .. D_s (index j-1)
+        self.deformed = [0.0] * MAX_STEPS     # D_1 .. D_s of the last step
+        self.forecasts = [0.0] * MAX_STEPS    # ŷ used for D_2 .. D_s (index j-1)
         self._apply_tunables(p)
         self.enabled = True
         self.reset()
@@ -123,8 +122,8 @@ class RfptController:
         self.bad_samples = 0
         self.gaps_filled = 0
         self._t_prev = 0.0
-        self.deformed[:] = 0.0
-        self.forecasts[:] = 0.0
+        self.deformed[:] = [0.0] * MAX_STEPS
+        self.forecasts[:] = [0.0] * MAX_STEPS
         self.q_n = self.qd_n = self.qdd_n = 0.0
         self.e_rad = self.e_dot_rad_s = 0.0
         self.qdd_des = 0.0
@@ -268,8 +267,8 @@ class RfptController:
         vals = [self.e_rad, self.kinematic.e_int_rad_s, self.e_dot_rad_s, self.qdd_des, est.qd_rad_s,
                 est.qdd_rad_s2, est.qd_raw_rad_s, est.qdd_raw_rad_s2, self.command_pwm,
                 float(self.iterations), self.rls.trace_p, getattr(self.rls, 'last_error', 0.0)]
-        vals += self.deformed[:s].tolist()
-        vals += self.forecasts[1:s].tolist()
+        vals += self.deformed[:s]
+        vals += self.forecasts[1:s]
         vals += self.rls.theta.tolist()
         return vals
 

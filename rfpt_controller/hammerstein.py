@@ -45,11 +45,9 @@ class HammersteinRegressor:
         """Empty history (zeros) and zero count of pushed samples."""
         self.psi[:] = 0.0
         self.samples = 0
-
-    @property
-    def full(self) -> bool:
-        """True once every slot holds a measured value (before that, the RLS is not updated)."""
-        return self.samples > max(self.na, self.nb + 1)
+        #: True once every slot holds a measured value (before that, the RLS is not updated)
+        self.full = False
+        self._full_after = max(self.na, self.nb + 1)
 
     def set_input(self, q_applied: float) -> None:
         """Fill the newest input slots with Q, Q², …, Qⁿ of the command applied last interval."""
@@ -59,6 +57,8 @@ class HammersteinRegressor:
             qp *= q_applied
             psi[slot] = qp
         self.samples += 1
+        if not self.full:
+            self.full = self.samples > self._full_after
 
     def advance(self, y: float) -> None:
         """Shift to the next step: ``y`` becomes the newest AR entry, newest input slots zeroed."""
@@ -73,7 +73,7 @@ class HammersteinRegressor:
 
     def forecast_base(self, theta: np.ndarray) -> float:
         """Part of the forecast ψ_{k+1}(Q)ᵀΘ not depending on the candidate Q (call after advance)."""
-        return float(self.psi @ theta)
+        return self.psi.dot(theta).item()
 
     def forecast(self, base: float, theta: np.ndarray, q: float) -> float:
         """Forecast response to candidate command ``q``: ``base + Σ_p Θ[slot_p]·q^p`` (eq 19)."""
@@ -81,7 +81,8 @@ class HammersteinRegressor:
 
     def input_coefficients(self, theta: np.ndarray) -> list:
         """Θ entries of the newest input slot, p = 1..n, as Python floats (fast scalar maths)."""
-        return [float(theta[slot]) for slot in self.input_slots]
+        item = theta.item
+        return [item(slot) for slot in self.input_slots]
 
 
 def forecast_poly(base: float, coeffs: list, q: float) -> float:
@@ -127,9 +128,6 @@ class RecursiveLeastSquares:
         self.size = int(size)
         self.theta = np.zeros(self.size)
         self.P = np.zeros((self.size, self.size))
-        self._p_psi = np.zeros(self.size)
-        self._gain = np.zeros(self.size)
-        self._outer = np.zeros((self.size, self.size))
         self._diag = np.arange(self.size) * (self.size + 1)
         self.configure(p0, forgetting, trace_max)
         self.reset()
@@ -164,26 +162,25 @@ class RecursiveLeastSquares:
 
         Returns the prediction error before the update in :attr:`last_error`.
         """
-        P, p_psi, g = self.P, self._p_psi, self._gain
+        # Measured (rfpt-bench): for 11 parameters a few small temporaries beat out= arguments, whose
+        # keyword parsing costs more than the allocation; P itself is updated in place.
+        P = self.P
         lam = self.forgetting
-        dot = np.dot
-        dot(P, psi, out=p_psi)
+        p_psi = P.dot(psi)
         # eq 26 (corrected): g = P ψ / (λ + ψᵀ P ψ)
-        den = lam + float(dot(psi, p_psi))
-        np.multiply(p_psi, 1.0 / den, out=g)
+        g = p_psi / (lam + psi.dot(p_psi))
         # eq 19/25: prediction error ε = y - ψᵀ Θ
-        err = y - float(dot(psi, self.theta))
+        err = y - psi.dot(self.theta)
         # eq 25: Θ ← Θ + g ε
-        self.theta += err * g
+        self.theta += g * err
         # eq 26 (corrected): P ← (P - g ψᵀ P) / λ   (P symmetric, so ψᵀP = (Pψ)ᵀ)
-        np.outer(g, p_psi, out=self._outer)
-        P -= self._outer
-        trace = self.trace_p - float(dot(g, p_psi))
+        P -= g[:, None] * p_psi
+        trace = self.trace_p - g.dot(p_psi)
         if lam != 1.0:
             P /= lam
             trace /= lam
-        self.trace_p = trace
-        self.last_error = err
+        self.trace_p = float(trace)
+        self.last_error = float(err)
         self.updates += 1
         if not (trace <= self.trace_max):  # also catches NaN
             self.guard_resets += 1

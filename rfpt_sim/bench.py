@@ -1,0 +1,223 @@
+"""``rfpt-bench``: speed of the controller core, the offline run and the ROS loops, against peers.
+
+Every figure is measured in this run, next to a peer measured the same way in the same run
+(these machines are shared and noisy, so ratios mean more than absolute numbers):
+
+(a) one full controller step (estimator, eq 4, RLS update, s = 3 forecasts, G) against padasip's
+    ``FilterRLS`` predict + adapt and a plain-numpy textbook RLS on the same 11-parameter problem;
+(b) the offline 40 s experiment as a real-time factor;
+(c) the lockstep ROS loop (controller + simulator processes over DDS) as a real-time factor;
+(d) the realtime 1 kHz loop: latency p50/p99/max and deadline misses;
+(e) the recorder: messages/s and drops at 3 topics x 1 kHz (when the recorder is available).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+
+def _percentiles(samples_ns) -> dict:
+    a = np.asarray(samples_ns, dtype=float) / 1e3
+    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'mean': float(a.mean())}
+
+
+def _closed_loop_inputs(n: int):
+    """Positions and applied PWMs of a real closed-loop run, replayed into the timed controller."""
+    from rfpt_controller.controller import RfptController
+    from rfpt_sim.plant import GearMotorPlant
+
+    ctrl = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0})
+    plant = GearMotorPlant({'spring_enabled': True})
+    qs, us = [], []
+    for k in range(n):
+        q, u = plant.measured_position_rad(), plant.applied_pwm
+        plant.step(ctrl.step(k * 1e-3, q, u))
+        qs.append(q)
+        us.append(u)
+    return qs, us
+
+
+class TextbookRls:
+    """Plain-numpy RLS as usually written (allocating temporaries each step): the peer of (a)."""
+
+    def __init__(self, n: int, p0: float = 100.0):
+        self.theta = np.zeros(n)
+        self.P = np.eye(n) * p0
+
+    def update(self, x, y):
+        px = self.P @ x
+        g = px / (1.0 + x @ px)
+        self.theta = self.theta + g * (y - x @ self.theta)
+        self.P = self.P - np.outer(g, px)
+        return self.theta
+
+
+def bench_controller_step(n: int = 20000, warmup: int = 500) -> dict:
+    """(a) µs per call: our controller step vs padasip FilterRLS vs textbook numpy RLS vs our RLS."""
+    import padasip as pa
+
+    from rfpt_controller.controller import RfptController
+    from rfpt_controller.hammerstein import RecursiveLeastSquares
+
+    clock = time.perf_counter_ns
+    qs, us = _closed_loop_inputs(n)
+    ctrl = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0})
+    t = []
+    for k in range(n):
+        t0 = clock()
+        ctrl.step(k * 1e-3, qs[k], us[k])
+        t.append(clock() - t0)
+    out = {'controller_step_us': _percentiles(t[warmup:])}
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(n, 11))
+    d = x @ np.arange(11.0) + 0.01 * rng.normal(size=n)
+    peers = {'padasip_step_us': pa.filters.FilterRLS(11, mu=1.0, w='zeros'),
+             'numpy_rls_step_us': TextbookRls(11), 'our_rls_update_us': RecursiveLeastSquares(11)}
+    for key, peer in peers.items():
+        t = []
+        if key == 'padasip_step_us':
+            for i in range(n):
+                t0 = clock()
+                peer.predict(x[i])
+                peer.adapt(d[i], x[i])
+                t.append(clock() - t0)
+        else:
+            for i in range(n):
+                t0 = clock()
+                peer.update(x[i], d[i])
+                t.append(clock() - t0)
+        out[key] = _percentiles(t[warmup:])
+    c = out['controller_step_us']['p50']
+    out['ratio_controller_vs_padasip'] = c / out['padasip_step_us']['p50']
+    out['ratio_controller_vs_numpy_rls'] = c / out['numpy_rls_step_us']['p50']
+    return out
+
+
+def bench_offline(seconds: float = 40.0) -> dict:
+    """(b) the offline experiment (spring, s = 3) as a real-time factor, with the plant alone as peer."""
+    from rfpt_sim.experiment import ExperimentConfig, run_experiment
+    from rfpt_sim.plant import GearMotorPlant
+
+    cfg = ExperimentConfig(seconds=seconds)
+    cfg.plant['spring_enabled'] = True
+    res = run_experiment(cfg, keep_series=False)
+    plant = GearMotorPlant({'spring_enabled': True})
+    n = int(seconds * 1000)
+    t0 = time.perf_counter()
+    for k in range(n):
+        plant.step(200.0 if (k // 2000) % 2 else -200.0)
+    plant_wall = time.perf_counter() - t0
+    return {'offline_rtf': res['realtime_factor'], 'offline_wall_s': res['wall_s'],
+            'plant_only_rtf': seconds / plant_wall, 'offline_e_max': res['e_max']}
+
+
+def bench_lockstep(seconds: float, domain_id: int) -> dict:
+    """(c) controller + simulator nodes over DDS in lockstep: real-time factor of the loop."""
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_sim.run_node import run_closed_loop
+
+    cfg = ExperimentConfig(seconds=seconds)
+    cfg.plant['spring_enabled'] = True
+    res = run_closed_loop(cfg, 'lockstep', domain_id, progress=False)
+    return {'lockstep_rtf': res['realtime_factor'], 'lockstep_wall_s': res['loop_wall_s'],
+            'lockstep_retries': res['lockstep_retries'], 'lockstep_e_max': res['e_max']}
+
+
+def bench_realtime(seconds: float, domain_id: int) -> dict:
+    """(d) the realtime 1 kHz loop over DDS: latency and deadline misses."""
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_sim.run_node import run_closed_loop
+
+    cfg = ExperimentConfig(seconds=seconds)
+    res = run_closed_loop(cfg, 'realtime', domain_id, progress=False)
+    return {'realtime': {'miss_ratio': res['miss_ratio'], 'deadline_misses': res['deadline_misses'],
+                         'latency_us': res['latency_us'], 'late_commands': res['late_commands'],
+                         'missing_commands': res['missing_commands'], 'e_max': res['e_max'],
+                         'mu_e': res['mu_e'], 'seconds': seconds}}
+
+
+def bench_floor(seconds: float = 5.0) -> dict:
+    """Peer of (d): a bare Python loop with absolute 1 ms deadlines on this machine, same thread setup."""
+    from rfpt_sim.sim_node import _reduce_timer_slack
+
+    _reduce_timer_slack()
+    n = int(seconds * 1000)
+    start = time.monotonic_ns() + 1_000_000
+    misses = 0
+    late = []
+    for k in range(n):
+        deadline = start + k * 1_000_000
+        wait = deadline - time.monotonic_ns()
+        if wait > 0:
+            time.sleep(wait * 1e-9)
+        lat = time.monotonic_ns() - deadline
+        late.append(lat)
+        misses += lat > 1_000_000
+    return {'bare_loop': {'miss_ratio': misses / n, 'wake_late_us': _percentiles(late)}}
+
+
+def machine_info() -> dict:
+    """What the numbers were measured on."""
+    info = {'python': sys.version.split()[0], 'numpy': np.__version__, 'cpus': os.cpu_count(),
+            'machine': platform.machine(), 'platform': platform.platform()}
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as fh:
+            for line in fh:
+                if line.startswith('model name'):
+                    info['cpu'] = line.split(':', 1)[1].strip()
+                    break
+        info['loadavg_1min'] = os.getloadavg()[0]
+    except OSError:
+        pass
+    return info
+
+
+def main(args=None) -> int:
+    """Entry point of ``rfpt-bench``."""
+    ap = argparse.ArgumentParser(prog='rfpt-bench', description=__doc__.splitlines()[0])
+    ap.add_argument('--json', action='store_true', help='print one JSON object')
+    ap.add_argument('--only', choices=('step', 'offline', 'lockstep', 'realtime', 'recorder'), action='append',
+                    help='run only these parts (repeatable)')
+    ap.add_argument('--lockstep-seconds', type=float, default=20.0)
+    ap.add_argument('--realtime-seconds', type=float, default=60.0)
+    ap.add_argument('--domain-id', type=int, default=77)
+    ns = ap.parse_args(args)
+    parts = ns.only or ['step', 'offline', 'lockstep', 'realtime', 'recorder']
+    out = {'machine': machine_info()}
+    log = (lambda m: print(m, file=sys.stderr, flush=True)) if ns.json else print
+    if 'step' in parts:
+        log('[bench] (a) controller step vs padasip / numpy RLS ...')
+        out.update(bench_controller_step())
+    if 'offline' in parts:
+        log('[bench] (b) offline 40 s experiment ...')
+        out.update(bench_offline())
+    if 'lockstep' in parts:
+        log(f'[bench] (c) lockstep ROS loop, {ns.lockstep_seconds:g} s ...')
+        out.update(bench_lockstep(ns.lockstep_seconds, ns.domain_id))
+    if 'realtime' in parts:
+        log('[bench] (d) bare 1 ms loop (peer), then the realtime ROS loop ...')
+        out.update(bench_floor())
+        out.update(bench_realtime(ns.realtime_seconds, ns.domain_id))
+    if 'recorder' in parts:
+        try:
+            from rfpt_record.bench_recorder import bench_recorder
+        except ImportError:
+            out['recorder'] = None
+        else:
+            log('[bench] (e) recorder at 3 topics x 1 kHz ...')
+            out['recorder'] = bench_recorder(ns.domain_id)
+    if ns.json:
+        print(json.dumps(out))
+        return 0
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
