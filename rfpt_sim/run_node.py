@@ -53,9 +53,11 @@ def ros_environment(domain_id: int | None) -> dict:
 class InternalsCollector:
     """Collects (stamp, e) from ``rfpt/internals`` over DDS in a thread of this process."""
 
-    def __init__(self):
+    def __init__(self, reliable: bool = True):
         import rclpy
         from sensor_msgs.msg import JointState
+
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         from rfpt_controller.controller_node import RECORD_QOS
         from rfpt_controller.fast_loop_node import DirectSubscription
@@ -64,7 +66,10 @@ class InternalsCollector:
         self._ctx = rclpy.context.Context()
         rclpy.init(context=self._ctx)
         self.node = rclpy.create_node('rfpt_run_collector', context=self._ctx)
-        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', RECORD_QOS, raw=True)
+        # lockstep needs every sample (reliable); in realtime a best-effort reader spares the
+        # controller the acknowledgement traffic (measured: fewer late commands)
+        qos = RECORD_QOS if reliable else QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', qos, raw=True)
         self.stamps: list[int] = []
         self.errors: list[float] = []
         self._stop = threading.Event()
@@ -145,7 +150,7 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     with open(params, 'w', encoding='utf-8') as fh:
         fh.write(_params_yaml(cfg, mode, summary_file))
     py = sys.executable
-    collector = InternalsCollector()
+    collector = InternalsCollector(reliable=(mode == 'lockstep'))
     ctrl = sim = None
     ctrl_log = open(os.path.join(logs, 'controller.log'), 'w', encoding='utf-8')
     sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
