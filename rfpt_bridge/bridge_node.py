@@ -43,7 +43,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import random
+import select
 import subprocess
 import sys
 import threading
@@ -160,7 +162,7 @@ class SerialLink:
                  on_session: Optional[Callable[[int], None]] = None) -> None:
         self.v = dict(values)
         self.on_telemetry = on_telemetry
-        self.on_event = on_event or (lambda text, level: None)
+        self._on_event = on_event or (lambda text, level: None)
         self._open_port = open_port or self._open_pyserial
         self.on_session = on_session or (lambda session: None)
         self._rng = random.Random()
@@ -181,7 +183,8 @@ class SerialLink:
             'handshake_failures': 0, 'telemetry_lost': 0, 'hellos_sent': 0, 'tlm_frames': 0,
             'tlm_gaps': 0, 'tlm_rejected': 0, 'resync_bytes': 0, 'write_timeouts': 0,
             'write_errors': 0, 'bytes_out': 0, 'arms_sent': 0, 'disarms_sent': 0, 'cmds_sent': 0,
-            'cmd_lag_late': 0, 'stale_events': 0, 'callback_errors': 0}
+            'cmd_lag_late': 0, 'stale_events': 0, 'callback_errors': 0,
+            'internal_errors': 0}
         self.lag_hist: Dict[int, int] = {}
         self.mcu: Dict[str, int] = {'state': -1, 'fault_bits': 0, 'crc_errors': 0,
                                     'frame_errors': 0, 'seq_rejects': 0, 'rx_ok': 0,
@@ -199,6 +202,13 @@ class SerialLink:
         self._prev_arrival_ns = 0
         self._new_session_tlm = True
         self.tlm_seq_stamp_first: Optional[int] = None
+
+    def on_event(self, text: str, level: str) -> None:
+        """Report a link event to the owner; a failing handler never stops the reader."""
+        try:
+            self._on_event(text, level)
+        except Exception as exc:
+            print(f'rfpt-bridge: {level}: {text} (event handler failed: {exc})', flush=True)
 
     # ------------------------------------------------------------------ lifetime
     @staticmethod
@@ -228,17 +238,49 @@ class SerialLink:
             return False
         with self._write_lock:
             try:
-                ser.write(data)
-            except serial.SerialTimeoutException:
-                self.counters['write_timeouts'] += 1
-                return False
-            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-                # TypeError/AttributeError: pyserial racing a close from the reader thread
+                written = self._write_all(ser, data)
+            except (serial.SerialException, OSError, TypeError, AttributeError,
+                    ValueError) as exc:
+                # TypeError/AttributeError/ValueError: pyserial racing a close by the reader
                 self.counters['write_errors'] += 1
                 self._io_error = exc
                 return False
-        self.counters['bytes_out'] += len(data)
+        self.counters['bytes_out'] += written
+        if written < len(data):
+            # the board does not take bytes (hung, USB stalled): abandon the rest; the MCU
+            # drops the torn frame at the next 0x00 (counted there as a frame error)
+            self.counters['write_timeouts'] += 1
+            return False
         return True
+
+    def _write_all(self, ser, data: bytes) -> int:
+        """Write ``data`` within ``write_timeout_s``; return the bytes written.
+
+        pyserial's own ``write_timeout`` raises a timeout *after* a complete write when the thread
+        was descheduled for longer than the timeout, so it cannot tell "sent" from "not sent";
+        this writes the non-blocking descriptor directly and waits only while it is full.
+        """
+        fileno = getattr(ser, 'fileno', None)
+        if fileno is None:
+            n = ser.write(data)
+            return len(data) if n is None else int(n)
+        fd = fileno()
+        view = memoryview(data)
+        done = 0
+        deadline = time.monotonic() + self.v['write_timeout_s']
+        while done < len(data):
+            try:
+                done += os.write(fd, view[done:])
+                continue
+            except BlockingIOError:
+                pass
+            except InterruptedError:
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            select.select([], [fd], [], left)
+        return done
 
     def link_up(self) -> bool:
         """Session established and telemetry fresh."""
@@ -276,65 +318,74 @@ class SerialLink:
             self.counters['cmds_sent'] += 1
         return ok
 
-    def _wait_state(self, want: int, since_ns: int, timeout_s: float) -> bool:
+    def _wait_state(self, want: tuple, since_ns: int, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         with self._state_cv:
             while True:
-                if self.mcu['state'] == want and self.last_tlm_ns > since_ns:
+                if self.mcu['state'] in want and self.last_tlm_ns > since_ns:
                     return True
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return False
                 self._state_cv.wait(left)
 
+    def _send_control(self, make, want, timeout_s: float, counter: str) -> str:
+        """Send a control frame, resending it until telemetry shows ``want`` or ``timeout_s``.
+
+        ARM and DISARM are idempotent on the MCU (PROTOCOL §6), so a frame lost to a bit error is
+        simply sent again (every 25 % of the timeout, at least 20 ms apart).
+        """
+        host = self._host
+        if host is None or not self.session_ready:
+            return 'link down: no session with the board'
+        deadline = time.monotonic() + timeout_s
+        retry_s = max(0.02, timeout_s / 4.0)
+        while True:
+            t = time.monotonic_ns()
+            with self._write_lock:
+                data = make(host)
+            if not self._write(data):
+                return 'write failed'
+            self.counters[counter] += 1
+            if timeout_s <= 0:
+                return ''
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return 'timeout'
+            if self._wait_state(want, t, min(retry_s, left)):
+                return ''
+            if time.monotonic() >= deadline:
+                return 'timeout'
+            if host is not self._host or not self.session_ready:
+                return 'link lost while waiting'
+
     def arm(self, timeout_s: float = 0.0) -> str:
-        """Send ARM; with ``timeout_s`` > 0 wait for telemetry showing ARMED.
+        """Send ARM; with ``timeout_s`` > 0 wait (resending) for telemetry showing ARMED.
 
         Returns
         -------
         str
             ``''`` on success, else the reason.
         """
-        host = self._host
-        if host is None or not self.session_ready:
-            return 'link down: no session with the board'
-        t = time.monotonic_ns()
-        with self._write_lock:
-            data = host.arm()
-        if not self._write(data):
-            return 'write failed'
-        self.counters['arms_sent'] += 1
-        if timeout_s > 0 and not self._wait_state(P.McuState.ARMED, t, timeout_s):
+        reason = self._send_control(P.HostSession.arm, (P.McuState.ARMED,), timeout_s, 'arms_sent')
+        if reason == 'timeout':
             return (f'board not ARMED after {timeout_s * 1e3:.0f} ms (state '
                     f'{self.state_name()}, faults {self.fault_names()})')
-        return ''
+        return reason
 
     def disarm(self, timeout_s: float = 0.0) -> str:
-        """Send DISARM (STOP); with ``timeout_s`` > 0 wait for telemetry showing it.
+        """Send DISARM (STOP); with ``timeout_s`` > 0 wait (resending) for telemetry showing it.
 
         Returns
         -------
         str
             ``''`` on success, else the reason. A board in FAULT stays in FAULT (PWM 0): success.
         """
-        host = self._host
-        if host is None or not self.session_ready:
-            return 'link down: no session with the board'
-        t = time.monotonic_ns()
-        with self._write_lock:
-            data = host.disarm()
-        if not self._write(data):
-            return 'write failed'
-        self.counters['disarms_sent'] += 1
-        if timeout_s > 0:
-            deadline = time.monotonic() + timeout_s
-            while time.monotonic() < deadline:
-                if self._wait_state(P.McuState.DISARMED, t, 0.01):
-                    return ''
-                if self.mcu['state'] == P.McuState.FAULT and self.last_tlm_ns > t:
-                    return ''
+        reason = self._send_control(P.HostSession.disarm, (P.McuState.DISARMED, P.McuState.FAULT),
+                                    timeout_s, 'disarms_sent')
+        if reason == 'timeout':
             return f'board still {self.state_name()} after {timeout_s * 1e3:.0f} ms'
-        return ''
+        return reason
 
     # ------------------------------------------------------------------ reader thread
     def _close(self) -> None:
@@ -370,6 +421,10 @@ class SerialLink:
                 except (serial.SerialException, OSError) as exc:
                     self.counters['serial_errors'] += 1
                     self.on_event(f'serial error: {exc}; reopening', 'warn')
+                except Exception as exc:  # a bug must not leave the board without a reader
+                    self.counters['internal_errors'] += 1
+                    self.on_event(f'internal error in the reader: {type(exc).__name__}: {exc}; '
+                                  f'reopening', 'error')
                 finally:
                     was_up = self.session_ready
                     self._close()
@@ -744,7 +799,13 @@ class BridgeNode(Node):
             print(f'rfpt-bridge: {text}', flush=True)
             return
         log = self.get_logger()
-        {'info': log.info, 'warn': log.warning, 'error': log.error}.get(level, log.info)(text)
+        # one call site per severity: rclpy refuses a severity change at the same call site
+        if level == 'error':
+            log.error(text)
+        elif level == 'warn':
+            log.warning(text)
+        else:
+            log.info(text)
         if text.startswith('MCU') or text.startswith('link') or text.startswith('serial'):
             self.diagnostics_callback()
 
@@ -842,8 +903,10 @@ class BridgeNode(Node):
         reason = self.link.arm(self.arm_timeout_s)
         response.success = not reason
         response.message = 'ARMED' if not reason else reason
-        (self.get_logger().info if not reason else self.get_logger().warning)(
-            f'~/arm: {response.message}')
+        if reason:
+            self.get_logger().warning(f'~/arm: {reason}')
+        else:
+            self.get_logger().info('~/arm: ARMED')
         return response
 
     def disarm_callback(self, request, response):

@@ -1,0 +1,443 @@
+"""End to end over a real pseudo-terminal: emulated board + bridge as processes, a test node on DDS.
+
+``rfpt-emulator`` runs the real firmware core (librfpt_fw.so) against the rfpt_sim plant on a
+pseudo-terminal; ``rfpt-bridge`` opens it by its link path with pyserial. The test process plays
+the controller: it answers each joint state with a command carrying the same stamp, and reads
+``/diagnostics`` and the ``~/arm`` service of the bridge (DESIGN.md §5, §7; docs/PROTOCOL.md).
+
+Each test class starts its own pair of processes (class-scoped), and always stops them. The ROS
+domain is private to this module (pid-derived, localhost discovery only).
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from rfpt_bridge import fw_core  # noqa: E402
+from rfpt_bridge.bridge_node import LatencyHistogram, start_bridge_process  # noqa: E402
+from rfpt_bridge.emulator_node import ByteFaulter, start_emulator_process  # noqa: E402
+from rfpt_controller.controller_node import LOOP_QOS  # noqa: E402
+from rfpt_controller.fast_loop_node import DirectSubscription  # noqa: E402
+from rfpt_record.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
+
+if not fw_core.default_library_path().is_file():
+    pytest.skip('librfpt_fw.so not built (./scripts/build-firmware-host.sh)', allow_module_level=True)
+
+DOMAIN_ID = str(os.getpid() % 100 + 100)
+DIAG_NAME = 'rfpt_bridge: serial link'
+Q0_RAD = 4.0 * math.pi
+CYCLE = object()   # FakeController.pwm: a different PWM in each answer
+BRIDGE_TEST_PARAMS = {'diagnostics_period_s': 0.1, 'reconnect_backoff_min_s': 0.02,
+                      'reconnect_backoff_max_s': 0.2}
+
+
+@pytest.fixture(scope='module', autouse=True)
+def ros_domain():
+    """A private domain for this module's processes and test node (restored afterwards)."""
+    old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    yield
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def _stop(proc, sig=signal.SIGINT, timeout_s=5.0):
+    if proc is None or proc.poll() is not None:
+        return
+    proc.send_signal(sig)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+class FakeController:
+    """Test node: answers joint states with ``pwm`` (None: stay silent), records what it sees."""
+
+    def __init__(self):
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('bridge_test_controller', context=self.ctx)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.cmd_pub = self.node.create_publisher(JointState, 'rfpt/command', LOOP_QOS)
+        self.js_sub = DirectSubscription(self.node, JointState, 'joint_states', LOOP_QOS, raw=True)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag_callback, 10)
+        self.arm_client = self.node.create_client(Trigger, '/bridge/arm')
+        self.disarm_client = self.node.create_client(Trigger, '/bridge/disarm')
+        self.pwm = None
+        self.samples = []          # (stamp_ns, position, effort, answered pwm or None)
+        self.diag = {}
+        self.diag_level = None
+        self.diag_count = 0
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._spin = threading.Thread(target=self._spin_loop, daemon=True)
+        self._loop = threading.Thread(target=self._answer_loop, daemon=True)
+        self._spin.start()
+        self._loop.start()
+
+    def _spin_loop(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _diag_callback(self, msg):
+        for st in msg.status:
+            if st.name == DIAG_NAME:
+                with self.lock:
+                    self.diag = {kv.key: kv.value for kv in st.values}
+                    self.diag['message'] = st.message
+                    self.diag_level = st.level
+                    self.diag_count += 1
+
+    def _answer_loop(self):
+        take = self.js_sub.take
+        names = ['motor']
+        n = 0
+        while not self._stop.is_set():
+            data = take(0.05)
+            if data is None:
+                continue
+            msg = decode_joint_state(data)
+            pwm = self.pwm
+            if pwm is CYCLE:
+                n += 1
+                pwm = 40.0 + n % 20
+            if pwm is not None:
+                self.cmd_pub.publish(encode_joint_state_fields(
+                    msg.header.stamp.sec, msg.header.stamp.nanosec, '', names, (), (), (pwm,)))
+            with self.lock:
+                self.samples.append((msg.stamp_ns, float(msg.position[0]), float(msg.effort[0]), pwm))
+
+    # -- helpers
+    def reset(self):
+        self.pwm = None
+        with self.lock:
+            self.samples = []
+            self.diag = {}
+            self.diag_level = None
+
+    def since(self, t_stamp_ns):
+        with self.lock:
+            return [s for s in self.samples if s[0] > t_stamp_ns]
+
+    def last_stamp(self):
+        with self.lock:
+            return self.samples[-1][0] if self.samples else -1
+
+    def diag_value(self, key, cast=int):
+        with self.lock:
+            return cast(self.diag[key]) if key in self.diag else None
+
+    def fresh_diag(self, timeout_s=3.0):
+        """Wait for a diagnostics message newer than now; return a copy of its values."""
+        with self.lock:
+            n = self.diag_count
+        wait_for(lambda: self.diag_count >= n + 2, timeout_s, 'fresh diagnostics')
+        with self.lock:
+            return dict(self.diag)
+
+    def call(self, client, timeout_s=5.0):
+        assert client.wait_for_service(timeout_sec=timeout_s), 'bridge service not available'
+        fut = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout_s
+        while not fut.done() and time.monotonic() < end:
+            time.sleep(0.005)
+        assert fut.done(), 'service call timed out'
+        return fut.result()
+
+    def arm(self):
+        res = self.call(self.arm_client)
+        assert res.success, res.message
+        return res
+
+    def close(self):
+        self._stop.set()
+        self._loop.join(timeout=2.0)
+        self._spin.join(timeout=2.0)
+        self.js_sub.destroy()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def wait_for(cond, timeout_s, what):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+
+
+@pytest.fixture(scope='module')
+def controller():
+    ctl = FakeController()
+    try:
+        yield ctl
+    finally:
+        ctl.close()
+
+
+class Rig:
+    """Emulator + bridge processes on a link path in ``tmp``."""
+
+    def __init__(self, tmp, ctl, emulator_args=()):
+        ctl.reset()  # nothing of an earlier rig (stale diagnostics, samples) may count
+        self.link = str(tmp / 'ttyRFPT')
+        self.emu_log = open(tmp / 'emulator.log', 'w+', encoding='utf-8')
+        self.bridge_log = open(tmp / 'bridge.log', 'w+', encoding='utf-8')
+        self.summary = tmp / 'bridge-summary.json'
+        self.emulator = self.bridge = None
+        try:
+            self.emulator = start_emulator_process({}, self.link, list(emulator_args),
+                                                   stdout=self.emu_log, stderr=subprocess.STDOUT)
+            self.bridge = start_bridge_process(
+                self.link, dict(BRIDGE_TEST_PARAMS, summary_file=str(self.summary)),
+                stdout=self.bridge_log, stderr=subprocess.STDOUT)
+        except Exception:
+            self.close()
+            raise
+
+    def logs(self):
+        out = []
+        for f in (self.emu_log, self.bridge_log):
+            f.flush()
+            f.seek(0)
+            out.append(f.read()[-3000:])
+        return '\n----\n'.join(out)
+
+    def close(self):
+        _stop(self.bridge)
+        _stop(self.emulator, signal.SIGTERM)
+        self.emu_log.close()
+        self.bridge_log.close()
+
+
+def start_loop(ctl, rig, pwm=60.0):
+    """Wait for joint states, ARM, answer with ``pwm`` until the board applies it."""
+    ctl.pwm = None
+    try:
+        wait_for(lambda: ctl.last_stamp() >= 0 and ctl.diag_value('session_ready', str) == 'True',
+                 15.0, 'joint states and a session')
+        ctl.pwm = pwm
+        ctl.arm()
+        t = ctl.last_stamp()
+        wait_for(lambda: any(s[2] == pwm for s in ctl.since(t)), 3.0, f'applied PWM {pwm}')
+    except AssertionError:
+        print(rig.logs())
+        raise
+
+
+# ================================================================================================
+@pytest.fixture(scope='class')
+def clean_rig(tmp_path_factory, controller):
+    rig = Rig(tmp_path_factory.mktemp('clean'), controller)
+    try:
+        yield rig
+    finally:
+        rig.close()
+
+
+@pytest.fixture(scope='class')
+def corrupt_rig(tmp_path_factory, controller):
+    rig = Rig(tmp_path_factory.mktemp('corrupt'), controller, ['--corrupt-p', '3e-4', '--seed', '7'])
+    try:
+        yield rig
+    finally:
+        rig.close()
+
+
+@pytest.mark.usefixtures('clean_rig')
+class TestCleanLink:
+    """One emulator + bridge without injected faults; the tests run in order on the same pair."""
+
+    @pytest.fixture
+    def rig(self, clean_rig):
+        return clean_rig
+
+    def test_link_runs_without_errors(self, rig, controller):
+        ctl = controller
+        start_loop(ctl, rig, 60.0)
+        t0 = ctl.last_stamp()
+        time.sleep(1.0)
+        got = ctl.since(t0)
+        d = ctl.fresh_diag()
+        # stamps are MCU time: whole milliseconds, increasing
+        stamps = [s[0] for s in got]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert all(s % 1_000_000 == 0 for s in stamps)
+        span_ms = (stamps[-1] - stamps[0]) / 1e6
+        assert 900 <= span_ms <= 1300
+        assert len(got) >= 0.5 * span_ms, 'joint states should arrive at ~1 kHz'
+        assert all(s[2] == 60.0 for s in got), 'steady command must be applied'
+        # position from counts around q(0) = 4π
+        assert abs(got[0][1] - Q0_RAD) < 2 * math.pi
+        assert d['mcu_state'] == 'ARMED', d
+        for key in ('host_crc_errors', 'host_frame_errors', 'mcu_crc_errors_since_connect',
+                    'mcu_frame_errors_since_connect', 'tlm_gaps', 'reconnects', 'cmd_nonfinite'):
+            assert int(d[key]) == 0, (key, d)
+        assert int(d['cmd_sent']) > 500
+        # a CMD answering TLM n is reported as applied in TLM n+2 at the earliest (PROTOCOL §6);
+        # how often that is met is a matter of host load, not of the link
+        lags = {k: int(v) for k, v in d.items() if k.startswith('cmd_lag_') and k.endswith('_ticks')}
+        assert 'cmd_lag_0_ticks' not in lags and 'cmd_lag_1_ticks' not in lags, lags
+        assert lags.get('cmd_lag_2_ticks', 0) > 0, lags
+
+    def test_nan_and_out_of_range_never_reach_the_wire(self, rig, controller):
+        ctl = controller
+        if ctl.diag_value('mcu_state', str) != 'ARMED':
+            start_loop(ctl, rig, 60.0)
+        before = ctl.fresh_diag()
+        for bad in (math.nan, math.inf, 1e6):
+            ctl.pwm = bad
+            t = ctl.last_stamp()
+            time.sleep(0.04)           # well inside the 100 ms watchdog
+            ctl.pwm = 60.0
+            bad_window = [s for s in ctl.since(t) if s[3] is not None and s[3] != 60.0]
+            assert bad_window, 'the test node answered with the bad value'
+            time.sleep(0.02)
+            # the MCU held the last good command: the applied PWM never changed
+            assert all(s[2] == 60.0 for s in ctl.since(t)), [s[2] for s in ctl.since(t)][:20]
+        after = ctl.fresh_diag()
+        assert int(after['cmd_nonfinite']) > int(before['cmd_nonfinite'])
+        assert int(after['cmd_out_of_range']) > int(before['cmd_out_of_range'])
+        assert after['mcu_state'] == 'ARMED'
+        assert int(after['mcu_crc_errors_since_connect']) == 0
+
+    def test_commands_stop_watchdog_latches_fault_until_arm(self, rig, controller):
+        ctl = controller
+        if ctl.diag_value('mcu_state', str) != 'ARMED':
+            start_loop(ctl, rig, 60.0)
+        # every answer differs from the one before (40, 41, ..., 59, 40, ...), so the joint state
+        # whose effort last changed marks when the board applied the last command it got
+        ctl.pwm = CYCLE
+        time.sleep(0.1)
+        t_stop = ctl.last_stamp()
+        ctl.pwm = None
+        time.sleep(0.3)
+        after = ctl.since(t_stop - 50_000_000)  # the last answers may not have made it
+        efforts = [s[2] for s in after]
+        assert 0.0 in efforts, 'PWM never went to 0'
+        i_zero = efforts.index(0.0)
+        assert all(e == 0.0 for e in efforts[i_zero:]), 'PWM 0 is latched'
+        changes = [i for i in range(1, i_zero) if efforts[i] != efforts[i - 1]]
+        assert changes, efforts[:i_zero]
+        # reported one tick after it was applied (PROTOCOL §6); a missed sample only makes the
+        # measured window shorter, never longer
+        t_applied = after[changes[-1]][0] - 1_000_000
+        last_nonzero_ms = (after[i_zero - 1][0] - t_applied) / 1e6
+        # PROTOCOL §7: output 0 at most 100 ms + 1 tick after the last command
+        assert 90.0 <= last_nonzero_ms <= 101.0, last_nonzero_ms
+        d = ctl.fresh_diag()
+        assert d['mcu_state'] == 'FAULT' and 'WATCHDOG' in d['mcu_faults'], d
+        # latched: commands again, still FAULT and PWM 0
+        ctl.pwm = 60.0
+        t = ctl.last_stamp()
+        time.sleep(0.2)
+        assert all(s[2] == 0.0 for s in ctl.since(t))
+        assert ctl.fresh_diag()['mcu_state'] == 'FAULT'
+        # ARM clears it
+        ctl.arm()
+        t = ctl.last_stamp()
+        wait_for(lambda: any(s[2] == 60.0 for s in ctl.since(t)), 2.0, 'PWM after ARM')
+        d = ctl.fresh_diag()
+        assert d['mcu_state'] == 'ARMED' and d['mcu_faults'] == 'none', d
+
+    def test_port_vanishes_and_returns_disarmed(self, rig, controller):
+        ctl = controller
+        if ctl.diag_value('mcu_state', str) != 'ARMED':
+            start_loop(ctl, rig, 60.0)
+        before = ctl.fresh_diag()
+        t_before = ctl.last_stamp()
+        rig.emulator.send_signal(signal.SIGUSR1)    # vanish for 1 s (emulator default)
+        wait_for(lambda: ctl.diag_value('session_ready', str) == 'False', 3.0, 'link loss')
+        try:
+            wait_for(lambda: (ctl.diag_value('session_ready', str) == 'True'
+                              and ctl.diag_value('reconnects') > int(before['reconnects'])
+                              and ctl.diag_value('connects') > int(before['connects'])),
+                     6.0, 'reconnect')
+        except AssertionError:
+            print(rig.logs())
+            raise
+        t = ctl.last_stamp()
+        wait_for(lambda: len(ctl.since(t)) > 50, 3.0, 'joint states after reconnect')
+        d = ctl.fresh_diag()
+        assert d['mcu_state'] == 'DISARMED', d
+        assert 'HOST_LINK_LOST' in d['mcu_faults'], d
+        after = ctl.since(t)
+        assert all(s[2] == 0.0 for s in after), 'board must come back with PWM 0'
+        assert after[0][0] > t_before, 'stamps continue across the reconnect'
+        # commands are refused by the DISARMED board until ARM
+        ctl.arm()
+        t = ctl.last_stamp()
+        wait_for(lambda: any(s[2] == 60.0 for s in ctl.since(t)), 2.0, 'PWM after re-ARM')
+        assert int(ctl.fresh_diag()['host_crc_errors']) == 0
+
+
+# ================================================================================================
+class TestCorruptedLink:
+    """Bit flips in both directions: CRC errors counted on both ends, the loop keeps running."""
+
+    @pytest.fixture
+    def rig(self, corrupt_rig):
+        return corrupt_rig
+
+    def test_crc_errors_counted_link_continues(self, rig, controller):
+        ctl = controller
+        start_loop(ctl, rig, 60.0)
+        t0 = ctl.last_stamp()
+        time.sleep(1.5)
+        d = ctl.fresh_diag()
+        got = ctl.since(t0)
+        assert int(d['host_crc_errors']) + int(d['host_frame_errors']) > 0, d
+        assert int(d['host_crc_errors']) > 0, d
+        assert int(d['mcu_crc_errors_since_connect']) + int(d['mcu_frame_errors_since_connect']) > 0, d
+        assert int(d['tlm_gaps']) > 0          # corrupted telemetry is dropped, not used
+        assert int(d['reconnects']) == 0, d     # ... and the link is not torn down for it
+        assert d['mcu_state'] == 'ARMED', d
+        assert len(got) > 500
+        # a lost command only delays the next one: the applied PWM is the command throughout
+        assert sum(1 for s in got if s[2] == 60.0) >= 0.99 * len(got)
+
+
+# ================================================================================================
+def test_byte_faulter_rates_and_seed():
+    import random
+
+    data = bytes(range(1, 256)) * 400
+    f = ByteFaulter(0.01, 0.02, random.Random(3))
+    out = b''.join(f.apply(data[i:i + 38]) for i in range(0, len(data), 38))
+    assert len(out) == len(data) - f.dropped
+    assert 0.008 < f.dropped / len(data) < 0.012
+    assert 0.016 < f.corrupted / len(data) < 0.024
+    g = ByteFaulter(0.01, 0.02, random.Random(3))
+    assert b''.join(g.apply(data[i:i + 38]) for i in range(0, len(data), 38)) == out
+    clean = ByteFaulter(0.0, 0.0, random.Random(1))
+    assert clean.apply(data) == data
+
+
+def test_latency_histogram_percentiles():
+    h = LatencyHistogram(bin_ns=10_000)
+    for us in range(1, 1001):
+        h.add(us * 1000)
+    s = h.summary_us()
+    assert s['count'] == 1000
+    assert 490 <= s['p50'] <= 510 and 980 <= s['p99'] <= 1000 and s['max'] == 1000.0
