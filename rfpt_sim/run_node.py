@@ -66,8 +66,9 @@ class InternalsCollector:
         self._ctx = rclpy.context.Context()
         rclpy.init(context=self._ctx)
         self.node = rclpy.create_node('rfpt_run_collector', context=self._ctx)
-        # lockstep needs every sample (reliable); in realtime a best-effort reader spares the
-        # controller the acknowledgement traffic (measured: fewer late commands)
+        # Best effort with a deep history: measured, a reliable reader (acknowledgements) slowed
+        # the lockstep loop from ~3x to ~2x real time; on loopback nothing was lost in 20 s runs,
+        # and rfpt-run reports any sample that is missing (missing_internals).
         qos = RECORD_QOS if reliable else QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', qos, raw=True)
         self.stamps: list[int] = []
@@ -150,7 +151,7 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     with open(params, 'w', encoding='utf-8') as fh:
         fh.write(_params_yaml(cfg, mode, summary_file))
     py = sys.executable
-    collector = InternalsCollector(reliable=(mode == 'lockstep'))
+    collector = InternalsCollector(reliable=False)
     ctrl = sim = None
     ctrl_log = open(os.path.join(logs, 'controller.log'), 'w', encoding='utf-8')
     sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
@@ -207,6 +208,9 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     stamps, errors = stamps[order], errors[order]
     if stamps.size == 0:
         raise RuntimeError('no controller internals received')
+    if stamps.size < n:
+        print(f'rfpt-run: warning: {n - stamps.size} of {n} controller samples were not received; '
+              'the indices cover the rest', file=sys.stderr)
     t = (stamps - stamps[0]) * 1e-9
     window = cfg.scoring_window()
     out = tracking_indices(t, errors, window)

@@ -94,6 +94,7 @@ class SimNode(Node):
         self._cmd_arrival_ns = 0
         self._t_start = time.monotonic()
         self._last_pub = 0.0
+        self._pub_wall_ns = 0
         self.create_timer(1.0, self.diagnostics_callback)
         self._stamp_ns = 0
         self.get_logger().info(f"plant up: mode={self.mode}, spring={'on' if values['spring_enabled'] else 'off'}"
@@ -106,6 +107,7 @@ class SimNode(Node):
         self.js_pub.publish(encode_joint_state_fields(sec, nsec, '', self._names, [plant.measured_position_rad()],
                                                       (), [plant.applied_pwm]))
         self._last_pub = time.monotonic()
+        self._pub_wall_ns = time.time_ns()
         if self.clock_pub is not None:
             self.clock_pub.publish(encode_clock(stamp_ns))
 
@@ -148,6 +150,8 @@ class SimNode(Node):
         if self.done.is_set() or stamp_ns != self._stamp_ns:
             self.stats['unmatched_commands'] += 1
             return
+        # lockstep latency: publication of the joint state to arrival of its command
+        self.latencies_ns.append(now_ns - self._pub_wall_ns)
         self.plant.step(pwm)
         self.stats['steps'] += 1
         self.k += 1
