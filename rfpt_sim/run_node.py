@@ -211,7 +211,8 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     if stamps.size < n:
         print(f'rfpt-run: warning: {n - stamps.size} of {n} controller samples were not received; '
               'the indices cover the rest', file=sys.stderr)
-    t = (stamps - stamps[0]) * 1e-9
+    # lockstep stamps are sim time from 0; realtime stamps are wall clock from the first tick
+    t = (stamps - (0 if mode == 'lockstep' else stamps[0])) * 1e-9
     window = cfg.scoring_window()
     out = tracking_indices(t, errors, window)
     out.update({'window_s': list(window), 'steps_run': sim_summary['steps'], 'wall_s': wall,

@@ -87,6 +87,7 @@ class FakeController:
         self.diag = {}
         self.diag_level = None
         self.diag_count = 0
+        self.diag_history = []
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._spin = threading.Thread(target=self._spin_loop, daemon=True)
@@ -106,6 +107,8 @@ class FakeController:
                     self.diag['message'] = st.message
                     self.diag_level = st.level
                     self.diag_count += 1
+                    self.diag_history.append((time.monotonic(), self.diag.get('mcu_state'),
+                                              self.diag.get('tlm_frames')))
 
     def _answer_loop(self):
         take = self.js_sub.take
@@ -359,7 +362,7 @@ class TestCleanLink:
         t = ctl.last_stamp()
         wait_for(lambda: any(s[2] == 60.0 for s in ctl.since(t)), 2.0, 'PWM after ARM')
         d = ctl.fresh_diag()
-        assert d['mcu_state'] == 'ARMED' and d['mcu_faults'] == 'none', d
+        assert d['mcu_state'] == 'ARMED' and d['mcu_faults'] == 'none', (d, ctl.diag_history[-30:], time.monotonic())
 
     def test_port_vanishes_and_returns_disarmed(self, rig, controller):
         ctl = controller
