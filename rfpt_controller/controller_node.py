@@ -15,6 +15,7 @@ Services: ``~/enable`` (std_srvs/SetBool), ``~/reset`` (std_srvs/Trigger).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 
@@ -253,6 +254,9 @@ def main(args=None):
     """Entry point of ``controller`` / ``rfpt-controller``."""
     if handle_help(args, 'rfpt-controller', __doc__, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
         return 0
+    # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
+    # for a busy sibling (measured: fewer deadline misses and late commands)
+    sys.setswitchinterval(1e-4)
     rclpy.init(args=args)
     node = executor = spinner = None
     try:
@@ -262,13 +266,14 @@ def main(args=None):
         spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='controller-executor', daemon=True)
         spinner.start()
         node.run()
-        node.get_logger().info(f'controller stopped: {node.counts}, {node.timing}')
     except StartupParamError as exc:
         print(f'rfpt-controller: error: {exc}', flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if node is not None:
+            print(f'controller stopped: {node.counts}, {node.timing}', flush=True)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
             spinner.join(timeout=2.0)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import threading
 import time
 
@@ -285,6 +286,9 @@ def main(args=None):
     """Entry point of ``sim`` / ``rfpt-sim``; exits when ``duration_s`` has been simulated."""
     if handle_help(args, 'rfpt-sim', __doc__, (PLANT_PARAMS, SIM_NODE_PARAMS)):
         return 0
+    # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
+    # for a busy sibling (measured: fewer deadline misses and late commands)
+    sys.setswitchinterval(1e-4)
     rclpy.init(args=args)
     node = executor = spinner = None
     code = 0
