@@ -758,6 +758,7 @@ class BridgeNode(Node):
         self._armed_once = False
         self._arm_on_start = values['arm_on_start']
         self._warned: Dict[str, float] = {}
+        self._diag_lock = threading.Lock()
         self.link = SerialLink(values, self.telemetry_callback, self.link_event_callback,
                                on_session=self.session_callback)
         self.get_logger().info(f"bridge up: port {values['port']}, joint '{self.joint_name}', "
@@ -927,7 +928,15 @@ class BridgeNode(Node):
         return out
 
     def diagnostics_callback(self) -> None:
-        """Publish the link status on /diagnostics."""
+        """Publish the link status on /diagnostics (timer, and the reader thread on events).
+
+        Computing and publishing happen under one lock, so the messages leave in the order their
+        contents were taken (a slow timer callback cannot publish an older state after an event).
+        """
+        with self._diag_lock:
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
         s = self.summary()
         link = self.link
         st = DiagnosticStatus(name='rfpt_bridge: serial link', hardware_id=str(self.values['port']))
