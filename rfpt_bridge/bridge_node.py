@@ -63,7 +63,8 @@ from std_srvs.srv import Trigger
 
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
 from rfpt_controller.fast_loop_node import DirectSubscription
-from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables
+from rfpt_controller.node_params import (StartupParamError, ValidatedParams, declare_tables,
+                                         handle_help)
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 
 from . import protocol as P
@@ -982,6 +983,10 @@ def main(args=None):
     """Entry point of ``bridge`` / ``rfpt-bridge``; SIGINT/SIGTERM disarm the board and exit."""
     import signal
 
+    if handle_help(args, 'rfpt-bridge', __doc__, (BRIDGE_PARAMS,)):
+        return 0
+    # the reader thread must not wait 5 ms for the GIL behind a busy sibling (as in the sim node)
+    sys.setswitchinterval(1e-4)
     rclpy.init(args=args)
     node = executor = spinner = None
     code = 0
