@@ -43,6 +43,7 @@ bad arguments exit with 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import importlib.metadata
 import json
@@ -65,8 +66,6 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
 from rfpt_controller.node_params import StartupParamError, declare_tables
 from rfpt_controller.paramspec import ParamSpec as P
@@ -628,11 +627,13 @@ class RecorderNode(Node):
 
     def diagnostics_callback(self) -> None:
         """Counts per topic on /diagnostics; refresh the single-publisher flags for loss counting."""
+        publishers = {}
         for t in self.topics:
             try:
-                t.single_publisher = self.count_publishers(t.topic) == 1
+                publishers[t.topic] = self.count_publishers(t.topic)
             except Exception:
-                t.single_publisher = False
+                publishers[t.topic] = -1
+            t.single_publisher = publishers[t.topic] == 1
         st = DiagnosticStatus(name='rfpt_record: recorder', hardware_id='rfpt_testbench')
         dropped = sum(t.dropped for t in self.topics)
         lost = sum(t.lost for t in self.topics)
@@ -651,6 +652,7 @@ class RecorderNode(Node):
         for t in self.topics:
             for key, value in t.counts().items():
                 vals[f'{t.topic} {key}'] = value
+            vals[f'{t.topic} publishers'] = publishers[t.topic]
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -752,8 +754,6 @@ def format_summary(summary: dict) -> str:
     for topic, c in summary['counts'].items():
         lines.append(f"  {topic:<18} received {c['received']:>7}  written {c['written']:>7}  "
                      f"dropped {c['dropped']:>5}  lost {c['lost']:>5}")
-    if summary['failed']:
-        lines.append(f"rfpt-record: error: {summary['failed']}")
     return '\n'.join(lines)
 
 
@@ -790,7 +790,8 @@ def main(args=None) -> int:
         while rclpy.ok() and not node.finished.wait(0.1):
             pass
     except RecordingError as exc:
-        print(f'rfpt-record: error: {exc}', file=sys.stderr, flush=True)
+        hint = ' (use --overwrite)' if exc.errno == errno.EEXIST else ''
+        print(f'rfpt-record: error: {exc}{hint}', file=sys.stderr, flush=True)
         code = 1
     except (StartupParamError, ValueError) as exc:
         print(f'rfpt-record: error: {exc}', file=sys.stderr, flush=True)

@@ -111,12 +111,12 @@ class ReplayNode(Node):
         self.clock_count = 0
         self.truncated = ''
 
-    def wait_for_subscribers(self, timeout_s: float) -> bool:
-        """Wait until every publisher has at least one matched subscription (or the timeout)."""
+    def wait_for_subscribers(self, timeout_s: float, count: int = 1) -> bool:
+        """Wait until every publisher has ``count`` matched subscriptions (or the timeout)."""
         deadline = time.monotonic() + timeout_s
         pubs = list(self.publishers_by_topic.values())
         while rclpy.ok():
-            if all(p.get_subscription_count() > 0 for p in pubs):
+            if all(p.get_subscription_count() >= count for p in pubs):
                 return True
             if time.monotonic() >= deadline:
                 return False
@@ -210,6 +210,8 @@ def main(args=None) -> int:
                     help='publisher reliability (default auto: as the live topics)')
     ap.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                     help='first wait up to S s until every topic has a subscriber')
+    ap.add_argument('--min-subscribers', type=int, default=1, metavar='N',
+                    help='with --wait-subscribers: wait for N subscribers per topic (default 1)')
     ap.add_argument('--delay', type=float, default=0.2, metavar='S', help='then wait S s (default 0.2)')
     ns = ap.parse_args(remove_ros_args(['rfpt-replay'] + argv)[1:])
     rclpy.init(args=['rfpt-replay'] + argv)
@@ -217,8 +219,9 @@ def main(args=None) -> int:
     code = 0
     try:
         node = ReplayNode(ns.file, ns.topics, rate=ns.rate, fast=ns.fast, clock=ns.clock, qos=ns.qos)
-        if ns.wait_subscribers > 0 and not node.wait_for_subscribers(ns.wait_subscribers):
-            print(f'rfpt-replay: not every topic has a subscriber after {ns.wait_subscribers} s; playing anyway',
+        if ns.wait_subscribers > 0 and not node.wait_for_subscribers(ns.wait_subscribers, ns.min_subscribers):
+            print(f'rfpt-replay: not every topic has {ns.min_subscribers} subscriber(s) after '
+                  f'{ns.wait_subscribers} s; playing anyway',
                   file=sys.stderr, flush=True)
         if ns.delay > 0:
             time.sleep(ns.delay)

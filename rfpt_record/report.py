@@ -139,8 +139,8 @@ def load_run(path: str) -> dict:
     except ValueError:
         run['steps'] = None
     iters = _column(run['internals'], 'iterations') if run['internals']['stamp_ns'].size else None
-    if run['steps'] is None and iters is not None and np.isfinite(iters).any():
-        run['steps'] = max(1, int(np.nanmax(iters)))
+    if run['steps'] is None and iters is not None and np.isfinite(iters).any() and np.nanmax(iters) > 1:
+        run['steps'] = int(np.nanmax(iters))  # only known once the multi-step phase was reached
     spring = _lookup(meta, 'spring_enabled', sim_recs)
     if spring is None:
         spring = _lookup(meta, 'spring', sim_recs)

@@ -1,0 +1,571 @@
+"""Recorder, replay, report and identify on real files from a live lockstep run over DDS.
+
+One live run (recorder, controller and sim as processes; an in-process collector on
+``/rfpt/internals``) provides the bag; a replay of that bag feeds two more recorder processes, one
+killed with SIGKILL half-way, one stopped with SIGINT. The bags are read back with ``rosbags``
+(independent reader) and with this package's readers.
+
+Startup race (not in the recorder): the sim publishes its first joint state as soon as it starts;
+a subscriber that matches the sim's publisher after the controller has answered misses the first
+best-effort samples (measured: 1-3 samples in ~1 of 3 starts). The recorder reports it
+(``first_seq`` > 1 on ``/joint_states``); the fixture then repeats the run (at most 3 attempts).
+"""
+import json
+import math
+import os
+import pathlib
+import resource
+import signal
+import subprocess
+import sys
+import threading
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN_ID = 100 + os.getpid() % 100
+SIM_SECONDS = 4.0
+STEPS = int(round(SIM_SECONDS / 1e-3))
+LOOP_TOPICS = ['/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals', '/clock']
+TYPES = {'/joint_states': 'sensor_msgs/msg/JointState', '/rfpt/command': 'sensor_msgs/msg/JointState',
+         '/rfpt/reference': 'sensor_msgs/msg/JointState', '/rfpt/internals': 'sensor_msgs/msg/JointState',
+         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', '/clock': 'rosgraph_msgs/msg/Clock'}
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def child_env():
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class Procs:
+    """Child processes with logs in a directory; all killed in :meth:`cleanup`."""
+
+    def __init__(self, log_dir):
+        self.log_dir = pathlib.Path(log_dir)
+        self.procs = {}
+
+    def start(self, name, args, **kwargs):
+        out = open(self.log_dir / f'{name}.log', 'wb')
+        proc = subprocess.Popen([sys.executable, *args], cwd=REPO, env=child_env(), stdout=out,
+                                stderr=subprocess.STDOUT, **kwargs)
+        out.close()
+        self.procs[name] = proc
+        return proc
+
+    def log(self, name):
+        return (self.log_dir / f'{name}.log').read_text(errors='replace')
+
+    def wait_log(self, name, text, timeout_s=20.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.log(name):
+                return
+            if self.procs[name].poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'{name}: no {text!r} within {timeout_s} s:\n{self.log(name)}')
+
+    def stop(self, name, sig=signal.SIGINT, timeout_s=20.0):
+        proc = self.procs[name]
+        if proc.poll() is None:
+            proc.send_signal(sig)
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise AssertionError(f'{name} did not exit within {timeout_s} s after {sig!r}:\n{self.log(name)}')
+
+    def cleanup(self):
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+class Collector:
+    """In-process raw subscriber on a few topics (own context on this module's domain)."""
+
+    def __init__(self, topics):
+        import rclpy
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        from rfpt_record.recorder_node import RELIABLE_RECORD_QOS, _import_type
+
+        self._rclpy = rclpy
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        self.node = rclpy.create_node('test_collector', context=self.ctx)
+        self.subs = {}
+        for topic in topics:
+            self.subs[topic] = self.node.create_subscription(_import_type(TYPES[topic]), topic, lambda m: None,
+                                                             RELIABLE_RECORD_QOS, raw=True)
+        self.data = {topic: [] for topic in topics}
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, self.ctx.handle)
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self):
+        entries = [(topic, sub.handle, sub.msg_type) for topic, sub in self.subs.items()]
+        while not self._stop.is_set():
+            self._ws.clear_entities()
+            for _, handle, _ in entries:
+                self._ws.add_subscription(handle)
+            self._ws.wait(50_000_000)
+            for topic, handle, msg_type in entries:
+                while True:
+                    got = handle.take_message(msg_type, True)
+                    if got is None:
+                        break
+                    with self._lock:
+                        self.data[topic].append(got[0])
+
+    def take(self, topic):
+        with self._lock:
+            out, self.data[topic] = self.data[topic], []
+        return out
+
+    def count(self, topic):
+        with self._lock:
+            return len(self.data[topic])
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.ctx)
+
+
+def recorder_statuses(raw_diagnostics):
+    """name → {key: value} of the recorders' statuses in raw /diagnostics messages."""
+    from rfpt_record import cdr
+
+    out = []
+    for data in raw_diagnostics:
+        for st in cdr.decode_diagnostic_array(data).status:
+            if st.name == 'rfpt_record: recorder':
+                out.append({kv.key: kv.value for kv in st.values})
+    return out
+
+
+def unique_stamps(path, topic):
+    from rfpt_record.mcap_io import read_joint_state_columns
+
+    return read_joint_state_columns(path, topic)['stamp_ns']
+
+
+def _live_attempt(tmp, attempt, collector):
+    """One live lockstep run recorded by a recorder process; returns the artefacts."""
+    procs = Procs(tmp)
+    bag = tmp / f'run{attempt}.mcap'
+    summary = tmp / f'run{attempt}_recorder.json'
+    sim_summary = tmp / f'run{attempt}_sim.json'
+    try:
+        procs.start('recorder', ['-m', 'rfpt_record.recorder_node', '-o', str(bag), '--summary-json', str(summary),
+                                 '--metadata', f'test_attempt={attempt}'])
+        procs.start('controller', ['-m', 'rfpt_controller.controller_node'])
+        procs.wait_log('recorder', 'rfpt-record: recording to')
+        # the recorder has seen the controller's publishers in the graph (its /diagnostics say so)
+        deadline = time.monotonic() + 20
+        diags = []
+        while time.monotonic() < deadline:
+            diags += collector.take('/diagnostics')
+            seen = [s for s in recorder_statuses(diags)
+                    if s.get('/rfpt/internals publishers') == '1' and s.get('/rfpt/command publishers') == '1']
+            if seen and collector.subs['/rfpt/internals'].get_publisher_count() > 0:
+                break
+            time.sleep(0.1)
+        else:
+            raise AssertionError('recorder/collector never saw the controller:\n' + procs.log('recorder'))
+        time.sleep(0.5)
+        collector.take('/rfpt/internals')
+        t0 = time.monotonic()
+        sim = procs.start('sim', ['-m', 'rfpt_sim.sim_node', '--ros-args', '-p', f'duration_s:={SIM_SECONDS}',
+                                  '-p', f'summary_file:={sim_summary}'])
+        assert sim.wait(timeout=90) == 0, procs.log('sim')
+        sim_wall = time.monotonic() - t0
+        time.sleep(0.3)
+        assert procs.stop('recorder', signal.SIGINT) == 0, procs.log('recorder')
+        procs.stop('controller', signal.SIGINT)
+        return {'bag': bag, 'summary': json.loads(summary.read_text()),
+                'sim': json.loads(sim_summary.read_text()), 'internals': collector.take('/rfpt/internals'),
+                'sim_wall_s': sim_wall, 'recorder_log': procs.log('recorder')}
+    finally:
+        procs.cleanup()
+
+
+@pytest.fixture(scope='module')
+def live(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('recording_nodes')
+    collector = Collector(['/rfpt/internals', '/diagnostics', '/clock'])
+    try:
+        notes = []
+        expected = np.arange(STEPS, dtype=np.int64) * 1_000_000
+        for attempt in range(3):
+            res = _live_attempt(tmp, attempt, collector)
+            missing = {}
+            for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
+                stamps = np.unique(unique_stamps(res['bag'], topic))
+                stamps = stamps[stamps < 10 ** 15]
+                gone = np.setdiff1d(expected, stamps)
+                if gone.size:
+                    missing[topic] = gone
+            if not missing:
+                res.update(attempts=attempt + 1, notes=notes, tmp=tmp, collector=collector)
+                yield res
+                return
+            for topic, gone in missing.items():
+                # only the first samples, published before this subscriber matched, may be missing
+                assert np.array_equal(gone, expected[:gone.size]), f'{topic}: missing {gone[:10]} (not a prefix)'
+            notes.append(f"attempt {attempt}: first {', '.join(f'{g.size} of {t}' for t, g in missing.items())} "
+                         'published before the recorder matched (startup race)')
+        pytest.fail('; '.join(notes))
+    finally:
+        collector.close()
+
+
+@pytest.fixture(scope='module')
+def replayed(live):
+    """Replay the live bag (loop topics) into two recorders: one SIGKILLed half-way, one SIGINTed."""
+    tmp = live['tmp']
+    procs = Procs(tmp)
+    killed, complete, efbig = tmp / 'killed.mcap', tmp / 'replayed.mcap', tmp / 'efbig.mcap'
+    topics = ['--topics', *LOOP_TOPICS]
+
+    def limit_file_size():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
+
+    try:
+        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_node', '-o', str(killed), *topics])
+        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_node', '-o', str(complete), *topics])
+        procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_node', '-o', str(efbig), *topics],
+                    preexec_fn=limit_file_size)
+        for name in ('rec_killed', 'rec_complete', 'rec_efbig'):
+            procs.wait_log(name, 'rfpt-record: recording to')
+        time.sleep(1.0)
+        collector = live['collector']
+        collector.take('/diagnostics')
+        replay = procs.start('replay', ['-m', 'rfpt_record.replay_node', str(live['bag']), *topics, '--rate', '0.5',
+                                        '--wait-subscribers', '10', '--min-subscribers', '3', '--delay', '0.5'])
+        # SIGKILL the first recorder once it has received half of the joint states (its /diagnostics)
+        diags = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and replay.poll() is None:
+            diags += collector.take('/diagnostics')
+            got = [int(st['/joint_states received']) for st in recorder_statuses(diags)
+                   if st.get('path') == str(killed)]
+            if got and got[-1] >= STEPS // 2:
+                break
+            time.sleep(0.02)
+        else:
+            raise AssertionError('the replay ended before the kill:\n' + procs.log('replay'))
+        kill_ns = time.monotonic_ns()
+        procs.procs['rec_killed'].kill()
+        procs.procs['rec_killed'].wait()
+        assert replay.wait(timeout=60) == 0, procs.log('replay')
+        time.sleep(0.5)
+        assert procs.stop('rec_complete', signal.SIGINT) == 0, procs.log('rec_complete')
+        efbig_rc = procs.stop('rec_efbig', signal.SIGINT)
+        return {'killed': killed, 'complete': complete, 'kill_ns': kill_ns, 'efbig': efbig, 'efbig_rc': efbig_rc,
+                'efbig_log': procs.log('rec_efbig'), 'replay_log': procs.log('replay'),
+                'complete_log': procs.log('rec_complete')}
+    finally:
+        procs.cleanup()
+
+
+def _messages_by_topic(path, topics=None):
+    from rfpt_record.mcap_io import RecordingReader
+
+    out = {}
+    reader = RecordingReader(path)
+    for m in reader.messages(topics):
+        out.setdefault(m.topic, []).append(m)
+    return out, reader
+
+
+# --------------------------------------------------------------------------------------- live bag
+def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
+    from rosbags.highlevel import AnyReader
+
+    bag = live['bag']
+    assert live['sim']['steps'] == STEPS
+    counts = live['summary']['counts']
+    for topic in TYPES:
+        assert counts[topic]['dropped'] == 0 and counts[topic]['lost'] == 0, (topic, counts[topic])
+        assert counts[topic]['written'] == counts[topic]['received'], (topic, counts[topic])
+    stamps = {t: [] for t in TYPES}
+    log_times = {t: [] for t in TYPES}
+    with AnyReader([bag]) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == TYPES
+        for conn, timestamp, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            log_times[conn.topic].append(timestamp)
+            if conn.topic == '/clock':
+                stamps['/clock'].append(msg.clock.sec * 10 ** 9 + msg.clock.nanosec)
+            else:
+                stamps[conn.topic].append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+            if conn.topic == '/rfpt/internals' and len(stamps[conn.topic]) == 1:
+                assert 'e_rad' in msg.name and len(msg.name) == len(msg.position)
+    for topic in TYPES:
+        assert len(stamps[topic]) == counts[topic]['written'], topic
+        assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
+    expected = [k * 1_000_000 for k in range(STEPS)]
+    # joint states (and /clock): every step once; repeats only from the sim's lockstep retries
+    for topic in ('/joint_states', '/clock'):
+        assert sorted(set(stamps[topic])) == expected, topic
+        assert len(stamps[topic]) - STEPS <= live['sim']['retries'], topic
+    for topic in ('/rfpt/reference', '/rfpt/internals'):
+        assert stamps[topic] == expected, topic
+    # commands answer joint states: every step's stamp; extra ones are re-answers of retries and the
+    # controller's one PWM-0 command when the joint states stopped (stamped with its own clock)
+    sim_time_cmds = [s for s in stamps['/rfpt/command'] if s < 10 ** 15]
+    assert sorted(set(sim_time_cmds)) == expected
+    assert len(stamps['/rfpt/command']) - STEPS <= live['sim']['retries'] + 1
+    # log_time is CLOCK_MONOTONIC of this machine: within this test's lifetime
+    now = time.monotonic_ns()
+    assert now - 600 * 10 ** 9 < log_times['/joint_states'][0] < now
+    # publish_time = header stamp
+    from rfpt_record.mcap_io import read_joint_state_columns
+    cols = read_joint_state_columns(bag, '/rfpt/internals')
+    assert np.array_equal(cols['publish_time_ns'], cols['stamp_ns'])
+
+
+def test_sigint_leaves_complete_file_with_summary_and_metadata(live):
+    from rfpt_record.mcap_io import RecordingReader, read_metadata
+
+    reader = RecordingReader(live['bag'])
+    n = sum(1 for _ in reader.messages())
+    assert reader.complete and not reader.truncated
+    assert n == live['summary']['totals']['written']
+    meta = read_metadata(live['bag'])
+    summary = meta['recorder_summary']
+    for topic, c in live['summary']['counts'].items():
+        assert summary[f'{topic} written'] == str(c['written'])
+        assert summary[f'{topic} dropped'] == '0'
+    assert meta['run_parameters'] == {'test_attempt': str(live['attempts'] - 1)}
+    assert meta['versions']['rfpt_testbench'] and meta['versions']['rclpy']
+    assert meta['recorder']['topics'] == ' '.join(TYPES)
+    # the recorder fetched the controller's and sim's parameters once data flowed
+    assert meta['parameters/controller']['steps'] == '3'
+    assert meta['parameters/sim']['spring_enabled'] == 'False'
+    assert float(meta['parameters/controller']['lambda_per_s']) == 15.0
+    assert 'recording to' in live['recorder_log'] and '0 dropped' in live['recorder_log']
+
+
+def test_report_indices_equal_live_messages_and_offline_run(live, tmp_path):
+    from rfpt_controller.indices import default_window, tracking_indices
+    from rfpt_record import cdr
+    from rfpt_sim.experiment import ExperimentConfig, run_experiment
+
+    out_dir = tmp_path / 'report'
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.report', str(live['bag']), '--json',
+                           '--out-dir', str(out_dir)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)['runs'][0]
+    assert res['window_s'] == list(default_window(SIM_SECONDS)) and res['seconds'] == pytest.approx(SIM_SECONDS)
+    assert res['steps'] == 3 and res['spring'] is False and res['paper'] is not None
+    # the same run's messages, received live by this process
+    msgs = [cdr.decode_joint_state(d) for d in live['internals']]
+    assert len(msgs) == STEPS
+    e_i = msgs[0].name.index('e_rad')
+    t = np.array([m.stamp_ns for m in msgs]) * 1e-9
+    e = np.array([m.position[e_i] for m in msgs])
+    live_idx = tracking_indices(t, e, default_window(SIM_SECONDS))
+    offline = run_experiment(ExperimentConfig(seconds=SIM_SECONDS), keep_series=False)
+    for key in ('e_max', 'mu_e', 'sigma_e', 'samples'):
+        assert res[key] == live_idx[key] == offline[key], key
+    # reference minus joint_states position gives the same error samples
+    from rfpt_record.report import load_run, run_indices
+    run = load_run(str(live['bag']))
+    ref = run_indices(run, source='reference')
+    for key in ('e_max', 'mu_e', 'sigma_e'):
+        assert ref[key] == pytest.approx(res[key], rel=1e-12, abs=1e-15), key
+    # figures: four PNGs, non-trivial
+    for name in ('position_error.png', 'velocity_acceleration.png', 'deformation.png', 'rls.png'):
+        png = out_dir / name
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 20_000, name
+    # the text form shows the paper's values beside
+    text = subprocess.run([sys.executable, '-m', 'rfpt_record.report', str(live['bag']), '--no-plots'],
+                          cwd=REPO, capture_output=True, text=True, timeout=60).stdout
+    assert 'paper mean [min-max]' in text and f"{res['e_max']:.5f}" in text
+
+
+def test_identify_sane_fits_and_reproduces_the_controllers_rls(live):
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.identify', str(live['bag']), '--n', '1', '2',
+                           '--na', '3', '--nb', '3', '--json'], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out['samples'] == STEPS and len(out['results']) == 2
+    for r in out['results']:
+        assert r['rows'] == STEPS - 4 and r['parameters'] == 3 + r['n'] * 4
+        assert 0.0 < r['fit_percent'] < 100.0 and math.isfinite(r['fit_validation_percent'])
+        assert 0.0 < r['rms_fit_rad_s2'] < r['y_rms_rad_s2']
+    # RLS offline on the recorded data = the controller's online estimate (same regressor and update)
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.identify', str(live['bag']), '--method', 'rls',
+                           '--json'], cwd=REPO, capture_output=True, text=True, timeout=60)
+    r = json.loads(proc.stdout)['results'][0]
+    assert r['theta_recorded_max_abs_diff'] < 1e-9
+
+
+# --------------------------------------------------------------------------------------- replay
+def test_replay_publishes_the_messages_it_read(live, replayed):
+    original, _ = _messages_by_topic(live['bag'], LOOP_TOPICS)
+    again, reader = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
+    assert reader.complete
+    for topic in LOOP_TOPICS:
+        assert [m.data for m in again[topic]] == [m.data for m in original[topic]], topic
+    # original timing: the replayed span is the recorded one (within scheduling noise)
+    span = (original['/joint_states'][-1].log_time_ns - original['/joint_states'][0].log_time_ns) * 1e-9
+    span2 = (again['/joint_states'][-1].log_time_ns - again['/joint_states'][0].log_time_ns) * 1e-9
+    assert span2 == pytest.approx(span / 0.5, rel=0.25, abs=0.2)  # --rate 0.5
+    assert '0 dropped, 0 lost' in replayed['complete_log']
+
+
+def test_replay_fast_with_clock(live):
+    collector = live['collector']
+    collector.take('/rfpt/internals')
+    collector.take('/clock')
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.replay_node', str(live['bag']), '--fast',
+                           '--topics', '/rfpt/internals', '--wait-subscribers', '10', '--delay', '0.5'],
+                          cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    deadline = time.monotonic() + 5
+    while collector.count('/rfpt/internals') < STEPS and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.2)
+    got = collector.take('/rfpt/internals')
+    clock = collector.take('/clock')
+    original, _ = _messages_by_topic(live['bag'], ['/rfpt/internals'])
+    assert got == [m.data for m in original['/rfpt/internals']]
+    from rfpt_record import cdr
+    assert [cdr.decode_clock(c).stamp_ns for c in clock] == [k * 1_000_000 for k in range(STEPS)]
+    assert f'{STEPS} /clock' in proc.stdout
+
+
+def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, replayed):
+    from rfpt_record.mcap_io import TruncatedRecordingWarning, read_bag
+
+    full, _ = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
+    part, reader = _messages_by_topic(replayed['killed'], LOOP_TOPICS)
+    assert reader.truncated and not reader.complete
+    with pytest.warns(TruncatedRecordingWarning):
+        assert sum(1 for _ in read_bag(replayed['killed'], ['/clock'])) == len(part['/clock'])
+    kill_ns = replayed['kill_ns']
+    for topic in LOOP_TOPICS:
+        got = [m.data for m in part.get(topic, [])]
+        want = [m.data for m in full[topic]]
+        assert got == want[:len(got)], f'{topic}: not a contiguous prefix'
+        # everything the complete recorder got up to 1 s before the kill is in the killed file
+        before = sum(1 for m in full[topic] if m.log_time_ns <= kill_ns - 1_000_000_000)
+        assert before > 500, 'kill came too early to test anything'
+        assert len(got) >= before, (topic, len(got), before)
+        assert len(got) < len(want), 'kill came after the end of the replay'
+        last = part[topic][-1].log_time_ns
+        assert kill_ns - last < 1_000_000_000, topic
+    # the report works on the file without a footer and says so
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.report', str(replayed['killed']), '--no-plots'],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert 'without a footer' in proc.stderr or 'inside a record' in proc.stderr
+    assert 'TRUNCATED' in proc.stdout
+
+
+def test_write_failure_during_recording_is_an_error_exit(replayed):
+    # RLIMIT_FSIZE = 150 kB: the write that crosses it fails with EFBIG
+    assert replayed['efbig_rc'] == 1, replayed['efbig_log']
+    assert 'EFBIG' in replayed['efbig_log'] and 'File too large' in replayed['efbig_log']
+    from rfpt_record.mcap_io import RecordingReader
+    reader = RecordingReader(replayed['efbig'])
+    assert sum(1 for _ in reader.messages()) > 0 and reader.truncated
+
+
+# --------------------------------------------------------------------------------------- errors
+@pytest.mark.parametrize('path, text', [('/dev/full', 'ENOSPC'), ('/nonexistent-dir/x.mcap', 'ENOENT')])
+def test_unwritable_output_is_a_clear_error(path, text):
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_node', '-o', path], cwd=REPO,
+                          env=child_env(), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert text in proc.stderr and path in proc.stderr
+
+
+def test_canonicalizer_matches_exact_encoder_on_padded_raw_bytes():
+    """rmw-style buffers (garbage padding, trailing bytes) → the exact CDR of the same message."""
+    from rfpt_record import cdr
+    from rfpt_record.recorder_node import JointStateCanonicalizer
+
+    rng = np.random.default_rng(7)
+    canon = JointStateCanonicalizer()
+    for i in range(300):
+        k = int(rng.integers(0, 35))
+        names = [f'label_{j}' + 'x' * int(rng.integers(0, 3)) for j in range(k)] if i % 7 else ['motor']
+        msg = {'header': {'stamp': {'sec': i, 'nanosec': int(rng.integers(0, 10 ** 9))},
+                          'frame_id': 'f' * int(rng.integers(0, 4))},
+               'name': names, 'position': rng.normal(size=len(names)).tolist(),
+               'velocity': [] if i % 2 else rng.normal(size=len(names)).tolist(), 'effort': [1.5] * (i % 3 == 0)}
+        exact = cdr.encode_joint_state(msg)
+        # rebuild with junk in every padding byte and a few trailing bytes, as rmw hands them over
+        noisy = bytearray(exact)
+        for pos in _padding_positions(exact):
+            noisy[pos] = int(rng.integers(1, 256))
+        noisy += bytes(rng.integers(0, 256, size=int(rng.integers(0, 8)), dtype=np.uint8))
+        assert canon(bytes(noisy)) == exact, i
+
+
+def _padding_positions(data):
+    """Offsets of the alignment padding bytes of an exact JointState CDR (payload starts at 4)."""
+    def u32(p):
+        return int.from_bytes(data[p:p + 4], 'little')
+
+    pads = []
+    pos = 12
+    pos += 4 + u32(pos)  # frame_id
+    pad = -(pos - 4) % 4
+    pads += range(pos, pos + pad)
+    pos += pad
+    count = u32(pos)
+    pos += 4
+    for _ in range(count):
+        pad = -(pos - 4) % 4
+        pads += range(pos, pos + pad)
+        pos += pad
+        pos += 4 + u32(pos)
+    for _ in range(3):
+        pad = -(pos - 4) % 4
+        pads += range(pos, pos + pad)
+        pos += pad
+        count = u32(pos)
+        pos += 4
+        if count:
+            pad = -(pos - 4) % 8
+            pads += range(pos, pos + pad)
+            pos += pad + 8 * count
+    assert pos == len(data)
+    return pads
+
+
+def test_report_and_identify_reject_a_bag_without_loop_data(tmp_path):
+    from rfpt_record.mcap_io import McapRecorder
+
+    path = tmp_path / 'empty.mcap'
+    with McapRecorder(path) as rec:
+        rec.add_channel('/diagnostics', TYPES['/diagnostics'])
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        for module in ('rfpt_record.report', 'rfpt_record.identify'):
+            proc = subprocess.run([sys.executable, '-m', module, str(path)], cwd=REPO, capture_output=True,
+                                  text=True, timeout=60)
+            assert proc.returncode == 1 and 'error' in proc.stderr, (module, proc.stderr)
