@@ -162,6 +162,63 @@ def bench_floor(seconds: float = 5.0) -> dict:
     return {'bare_loop': {'miss_ratio': misses / n, 'wake_late_us': _percentiles(late)}}
 
 
+def bench_executors(domain_id: int, n: int = 3000) -> dict:
+    """Round trip through an echo process served by SingleThreadedExecutor, EventsExecutor, or the
+    DirectSubscription loop of the testbench nodes (the measuring side is the same for all)."""
+    import signal
+    import subprocess
+
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from rfpt_controller.controller_node import LOOP_QOS
+    from rfpt_controller.fast_loop_node import DirectSubscription
+    from rfpt_record.cdr import encode_joint_state_fields
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_ping', context=ctx)
+    pub = node.create_publisher(JointState, 'rfpt/bench_ping', LOOP_QOS)
+    sub = DirectSubscription(node, JointState, 'rfpt/bench_pong', LOOP_QOS, raw=True)
+    msg = encode_joint_state_fields(0, 0, '', ['motor'], [1.0], (), [2.0])
+    out = {}
+    try:
+        for kind in ('single', 'events', 'direct'):
+            proc = subprocess.Popen([sys.executable, '-m', 'rfpt_sim.echo_node', kind], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                t_end = time.monotonic() + 20
+                while node.count_subscribers('rfpt/bench_ping') == 0 and time.monotonic() < t_end:
+                    time.sleep(0.05)
+                time.sleep(0.5)
+                rtt, lost = [], 0
+                for _ in range(n):
+                    t0 = time.perf_counter_ns()
+                    pub.publish(msg)
+                    if sub.take(0.05) is None:
+                        lost += 1
+                    else:
+                        rtt.append(time.perf_counter_ns() - t0)
+                out[kind] = dict(_percentiles(rtt) if rtt else {'p50': None}, lost=lost)
+            finally:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            while sub.take(0.01) is not None:
+                pass
+    finally:
+        sub.destroy()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    return {'executors_rtt_us': out}
+
+
 def machine_info() -> dict:
     """What the numbers were measured on."""
     info = {'python': sys.version.split()[0], 'numpy': np.__version__, 'cpus': os.cpu_count(),
@@ -182,13 +239,14 @@ def main(args=None) -> int:
     """Entry point of ``rfpt-bench``."""
     ap = argparse.ArgumentParser(prog='rfpt-bench', description=__doc__.splitlines()[0])
     ap.add_argument('--json', action='store_true', help='print one JSON object')
-    ap.add_argument('--only', choices=('step', 'offline', 'lockstep', 'realtime', 'recorder'), action='append',
+    ap.add_argument('--only', choices=('step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder'),
+                    action='append',
                     help='run only these parts (repeatable)')
     ap.add_argument('--lockstep-seconds', type=float, default=20.0)
     ap.add_argument('--realtime-seconds', type=float, default=60.0)
     ap.add_argument('--domain-id', type=int, default=77)
     ns = ap.parse_args(args)
-    parts = ns.only or ['step', 'offline', 'lockstep', 'realtime', 'recorder']
+    parts = ns.only or ['step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder']
     out = {'machine': machine_info()}
     log = (lambda m: print(m, file=sys.stderr, flush=True)) if ns.json else print
     if 'step' in parts:
@@ -197,6 +255,9 @@ def main(args=None) -> int:
     if 'offline' in parts:
         log('[bench] (b) offline 40 s experiment ...')
         out.update(bench_offline())
+    if 'executors' in parts:
+        log('[bench] executors: echo round trip, SingleThreaded vs Events vs direct wait set ...')
+        out.update(bench_executors(ns.domain_id))
     if 'lockstep' in parts:
         log(f'[bench] (c) lockstep ROS loop, {ns.lockstep_seconds:g} s ...')
         out.update(bench_lockstep(ns.lockstep_seconds, ns.domain_id))
