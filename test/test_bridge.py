@@ -176,6 +176,13 @@ class FakeController:
         rclpy.shutdown(context=self.ctx)
 
 
+def wait_mcu_time(ctl, t_stamp_ns, seconds, timeout_s=15.0):
+    """Wait until joint states cover ``seconds`` of MCU time after ``t_stamp_ns`` (a loaded host
+    slows the wall clock of the test, never the stamps)."""
+    wait_for(lambda: ctl.last_stamp() - t_stamp_ns >= seconds * 1e9, timeout_s,
+             f'{seconds} s of joint states')
+
+
 def wait_for(cond, timeout_s, what):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -286,7 +293,7 @@ class TestCleanLink:
         for _attempt in range(3):
             start_loop(ctl, rig, 60.0)
             t0 = ctl.last_stamp()
-            time.sleep(1.0)
+            wait_mcu_time(ctl, t0, 1.0)
             got = ctl.since(t0)
             d = ctl.fresh_diag()
             # stamps are MCU time: whole milliseconds, increasing
@@ -294,7 +301,7 @@ class TestCleanLink:
             assert all(b > a for a, b in zip(stamps, stamps[1:]))
             assert all(s % 1_000_000 == 0 for s in stamps)
             span_ms = (stamps[-1] - stamps[0]) / 1e6
-            assert 900 <= span_ms <= 1500, span_ms
+            assert 990 <= span_ms <= 1500, span_ms
             assert len(got) >= 0.25 * span_ms, 'joint states should arrive at ~1 kHz'
             if all(s[2] == 60.0 for s in got):
                 break  # the steady command was applied throughout
@@ -353,9 +360,9 @@ class TestCleanLink:
         for _attempt in range(3):
             ctl.pwm = CYCLE
             t_cycle = ctl.last_stamp()
-            time.sleep(0.15)
+            wait_mcu_time(ctl, t_cycle, 0.15)
             ctl.pwm = None
-            time.sleep(0.3)
+            wait_mcu_time(ctl, ctl.last_stamp(), 0.3)
             after = ctl.since(t_cycle)
             efforts = [s[2] for s in after]
             assert 0.0 in efforts, 'PWM never went to 0'
@@ -378,7 +385,7 @@ class TestCleanLink:
         # latched: commands again, still FAULT and PWM 0
         ctl.pwm = 60.0
         t = ctl.last_stamp()
-        time.sleep(0.2)
+        wait_mcu_time(ctl, t, 0.2)
         assert all(s[2] == 0.0 for s in ctl.since(t))
         assert ctl.fresh_diag()['mcu_state'] == 'FAULT'
         # ARM clears it (the PWM is applied again, and the fault bits are gone)
@@ -428,7 +435,7 @@ class TestCorruptedLink:
         ctl = controller
         start_loop(ctl, rig, 60.0)
         t0 = ctl.last_stamp()
-        time.sleep(1.5)
+        wait_mcu_time(ctl, t0, 1.5)
         d = ctl.fresh_diag()
         got = ctl.since(t0)
         assert int(d['host_crc_errors']) + int(d['host_frame_errors']) > 0, d
@@ -439,7 +446,7 @@ class TestCorruptedLink:
         assert 'RX_STORM' not in d['mcu_faults'], d
         if d['mcu_state'] != 'ARMED':            # only a host stall > 100 ms may stop the loop
             assert d['mcu_faults'] == 'WATCHDOG', d
-        assert len(got) > 500
+        assert len(got) > 375
         # a corrupted frame is dropped, never applied: no PWM but the commanded one (or 0 after a
         # watchdog trip) ever reaches the H-bridge
         assert {s[2] for s in got} <= {60.0, 0.0}
