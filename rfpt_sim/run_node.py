@@ -130,8 +130,11 @@ def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None
 
 
 def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
-                    timeout_s: float | None = None, log_dir: str | None = None) -> dict:
+                    timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None) -> dict:
     """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
+
+    With ``record`` a recorder process (``rfpt-record``) writes every testbench topic to that MCAP
+    file, with the run's parameters as metadata; its counts are returned under ``recording``.
 
     Raises
     ------
@@ -152,16 +155,30 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
         fh.write(_params_yaml(cfg, mode, summary_file))
     py = sys.executable
     collector = InternalsCollector(reliable=False)
-    ctrl = sim = None
+    ctrl = sim = rec = None
+    rec_summary_file = os.path.join(tmp, 'recorder-summary.json')
     ctrl_log = open(os.path.join(logs, 'controller.log'), 'w', encoding='utf-8')
     sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
     t0 = time.monotonic()
     try:
         ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
                                  params], env=env, stdout=ctrl_log, stderr=subprocess.STDOUT)
-        # reliable internals published before the collector matched would be lost: wait for the match
+        if record:
+            meta = os.path.join(tmp, 'run-parameters.json')
+            with open(meta, 'w', encoding='utf-8') as fh:
+                json.dump({'mode': mode, 'seconds': cfg.seconds, 'window_s': list(cfg.scoring_window()),
+                           'controller': cfg.controller, 'plant': cfg.plant}, fh)
+            rec_log = os.path.join(logs, 'recorder.log')
+            with open(rec_log, 'w', encoding='utf-8') as rec_out:
+                rec = subprocess.Popen([py, '-m', 'rfpt_record.recorder_node', '-o', record, '--overwrite',
+                                        '--metadata-json', meta, '--summary-json', rec_summary_file],
+                                       env=env, stdout=rec_out, stderr=subprocess.STDOUT)
+        # samples published before the collector (and recorder) matched would be lost: wait for them
         match_deadline = time.monotonic() + 30.0
-        while collector.node.count_publishers('rfpt/internals') == 0:
+        while collector.node.count_publishers('rfpt/internals') == 0 or (
+                record and collector.node.count_subscribers('rfpt/command') == 0):
+            if rec is not None and rec.poll() is not None:
+                raise RuntimeError(f'recorder exited with {rec.returncode}; see {rec_log}')
             if ctrl.poll() is not None:
                 raise RuntimeError(f'controller exited with {ctrl.returncode}; see {ctrl_log.name}')
             if time.monotonic() > match_deadline:
@@ -199,6 +216,9 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     finally:
         _stop_process(sim)
         _stop_process(ctrl)
+        if rec is not None:
+            time.sleep(0.3)  # the last messages in flight
+            _stop_process(rec, timeout_s=30.0)
         collector.close()
         ctrl_log.close()
         sim_log.close()
@@ -227,6 +247,14 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
                     'command_timeouts': sim_summary['command_timeouts']})
     else:
         out['lockstep_retries'] = sim_summary['retries']
+    if record:
+        if rec.returncode != 0 or not os.path.exists(rec_summary_file):
+            raise RuntimeError(f'recorder failed (exit {rec.returncode}); see {os.path.join(logs, "recorder.log")}')
+        with open(rec_summary_file, encoding='utf-8') as fh:
+            rsum = json.load(fh)
+        out['recording'] = {'path': record, 'written': rsum['totals']['written'],
+                            'dropped': rsum['totals']['dropped'], 'lost': rsum['totals']['lost'],
+                            'counts': {t: c['written'] for t, c in rsum['counts'].items()}}
     return out
 
 
@@ -239,6 +267,9 @@ def main(args=None) -> int:
     ap.add_argument('--domain-id', type=int, help=f'ROS_DOMAIN_ID (default: environment, else {DEFAULT_DOMAIN_ID})')
     ap.add_argument('--no-progress', action='store_true', help='no progress line on stderr')
     ap.add_argument('--log-dir', help='where node logs go (default: a temp dir)')
+    ap.add_argument('--record', metavar='FILE.mcap', help='record every testbench topic to this MCAP file')
+    ap.add_argument('--report', action='store_true',
+                    help='with --record: write the report (indices + figures) next to the recording')
     ns = ap.parse_args(args)
     try:
         cfg = config_from_args(ns)
@@ -248,14 +279,23 @@ def main(args=None) -> int:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 2
     try:
-        res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir)
+        if ns.record:
+            d = os.path.dirname(os.path.abspath(ns.record))
+            os.makedirs(d, exist_ok=True)
+        res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
+                              record=ns.record)
     except (RuntimeError, ValueError) as exc:
+        print(f'rfpt-run: error: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('rfpt-run: interrupted', file=sys.stderr)
         return 130
     if ns.json:
+        if ns.record and ns.report:
+            res['report'] = _report_json(ns)
         print(json.dumps(res))
     else:
         w = res['window_s']
@@ -267,7 +307,28 @@ def main(args=None) -> int:
             line += (f"\n  deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), latency p50 "
                      f"{lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
         print(line)
+        if 'recording' in res:
+            r = res['recording']
+            print(f"  recorded {r['written']} messages to {r['path']} ({r['dropped']} dropped, {r['lost']} lost in "
+                  f"transport): " + ', '.join(f'{t} {n}' for t, n in r['counts'].items()))
+        if ns.record and ns.report:
+            from rfpt_record.report import main as report_main
+
+            print()
+            return report_main([ns.record] + (['--window', ns.window] if ns.window else []))
     return 0
+
+
+def _report_json(ns) -> dict:
+    import contextlib
+    import io
+
+    from rfpt_record.report import main as report_main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = report_main([ns.record, '--json'] + (['--window', ns.window] if ns.window else []))
+    return json.loads(buf.getvalue()) if code == 0 else {'error': f'rfpt-report exit {code}'}
 
 
 if __name__ == '__main__':

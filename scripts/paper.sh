@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# README command 1: set up (idempotent) and run the paper's experiment as a closed loop of real ROS 2
-# nodes (lockstep, spring attached, s = 3), recorded to runs/, with its report; then the offline
-# Table-1 comparison of all four configurations.
+# README command 1: set up (idempotent), run the paper's experiment as a closed loop of real ROS 2
+# nodes (lockstep, spring attached, s = 3, 40 s), record it to runs/<name>.mcap, write its report
+# (Table-1 indices + figures in runs/<name>_report/), then print the offline four-configuration
+# table beside the paper's values. Extra arguments go to rfpt-run (e.g. --steps 1, --no-spring).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
 ./scripts/setup.sh
 mkdir -p runs
-name="paper-spring-s3-$(date +%Y%m%d-%H%M%S)"
-.venv/bin/rfpt-run --mode lockstep --spring --steps 3 "$@"
+name="${RFPT_RUN_NAME:-paper-$(date +%Y%m%d-%H%M%S)}"
+.venv/bin/rfpt-run --mode lockstep --spring --steps 3 --record "runs/$name.mcap" --report "$@"
 echo
+echo "Offline, all four configurations of Table 1 (same core and plant, no ROS):"
 .venv/bin/rfpt-experiment --table
