@@ -169,7 +169,9 @@ class SerialLink:
         self._rng = random.Random()
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
-        self._write_lock = threading.Lock()
+        # one lock numbers *and* writes a frame (re-entrant: _write takes it too), so the seq
+        # order on the wire is the HostSession order even with three writing threads
+        self._write_lock = threading.RLock()
         self._state_cv = threading.Condition()
         self._ser = None
         self._host: Optional[P.HostSession] = None
@@ -177,6 +179,7 @@ class SerialLink:
         self.session_ready = False
         self.session = 0
         self.session_tlms = 0
+        self._resyncing = True
         self.tracker = P.SequenceTracker()
         self.decoder = P.FrameDecoder(P.Direction.TO_HOST)
         self.counters: Dict[str, int] = {
@@ -313,8 +316,7 @@ class SerialLink:
         if host is None or not self.session_ready or session != host.session:
             return False
         with self._write_lock:  # seq order on the wire = seq order of HostSession
-            data = host.cmd(pwm, answers_seq)
-        ok = self._write(data)
+            ok = self._write(host.cmd(pwm, answers_seq))
         if ok:
             self.counters['cmds_sent'] += 1
         return ok
@@ -344,9 +346,8 @@ class SerialLink:
         while True:
             t = time.monotonic_ns()
             with self._write_lock:
-                data = make(host)
-            if not self._write(data):
-                return 'write failed'
+                if not self._write(make(host)):
+                    return 'write failed'
             self.counters[counter] += 1
             if timeout_s <= 0:
                 return ''
@@ -455,7 +456,7 @@ class SerialLink:
             pass
         self.decoder._buf.clear()  # drop any partial frame of the previous connection
         self.decoder._overflow = False
-        self._discard_to_delimiter(ser)
+        self._resyncing = True
         self._handshake(ser)
         self.counters['connects'] += 1
         self.connected_since_ns = time.monotonic_ns()
@@ -467,7 +468,7 @@ class SerialLink:
             data = self._read(ser)
             now = time.monotonic_ns()
             if data:
-                for frame in self.decoder.feed(data):
+                for frame in self._feed(data):
                     self._handle(frame, now)
             silent = now - self.last_tlm_ns
             if silent > stale_ns:
@@ -486,22 +487,21 @@ class SerialLink:
             lost_ns = int(self.v['telemetry_lost_s'] * 1e9)
         return healthy
 
-    def _discard_to_delimiter(self, ser) -> None:
-        """Skip the tail of a frame that was in flight when the port opened (not an error)."""
-        deadline = time.monotonic() + 0.05
-        while time.monotonic() < deadline and not self._stop.is_set():
-            data = self._read(ser)
-            if not data:
-                continue
+    def _feed(self, data: bytes) -> List[P.Frame]:
+        """Decode received bytes; right after opening, skip to the first 0x00 first.
+
+        The bytes before the first delimiter after an open are the tail of a frame that was in
+        flight: dropped and counted as ``resync_bytes``, not as errors.
+        """
+        if self._resyncing:
             i = data.find(b'\x00')
             if i < 0:
                 self.counters['resync_bytes'] += len(data)
-                continue
+                return []
             self.counters['resync_bytes'] += i + 1
-            rest = data[i + 1:]
-            if rest:
-                self.decoder.feed(rest)  # whole frames after the delimiter: kept for the tracker
-            return
+            data = data[i + 1:]
+            self._resyncing = False
+        return self.decoder.feed(data)
 
     def _handshake(self, ser) -> None:
         """HELLO with a fresh session until the matching HELLO_ACK (PROTOCOL §5, §10)."""
@@ -514,9 +514,8 @@ class SerialLink:
         for _attempt in range(self.v['hello_retries']):
             nonce = self._rng.randrange(_U32)
             with self._write_lock:
-                data = host.hello(nonce)
-            self._ser = ser
-            if not self._write(data):
+                ok = self._write(host.hello(nonce))
+            if not ok:
                 err = self._io_error
                 if err is not None:
                     self._io_error = None
@@ -528,7 +527,7 @@ class SerialLink:
                 data = self._read(ser)
                 if not data:
                     continue
-                frames = self.decoder.feed(data)
+                frames = self._feed(data)
                 for i, frame in enumerate(frames):
                     if (isinstance(frame, P.HelloAck) and frame.session == session
                             and frame.nonce == nonce):
@@ -651,6 +650,9 @@ class SerialLink:
                     'session_ready': self.session_ready, 'link_up': self.link_up(),
                     'host_crc_errors': d.crc_errors, 'host_frame_errors': d.frame_errors,
                     'host_frames_ok': d.frames_ok, 'host_bytes_in': d.bytes_in,
+                    'host_frame_errors_by_kind': ' '.join(
+                        f'{k}={getattr(d, k + "_errors")}' for k in
+                        ('oversize', 'cobs', 'short', 'version', 'type', 'length')),
                     'host_seq_rejects': self.tracker.rejected,
                     'mcu_state': self.state_name(), 'mcu_fault_bits': f"0x{self.mcu['fault_bits']:04x}",
                     'mcu_faults': self.fault_names(), 'mcu_pwm_applied': self.mcu['pwm_applied'],

@@ -302,7 +302,9 @@ class TestCleanLink:
             assert all(s % 1_000_000 == 0 for s in stamps)
             span_ms = (stamps[-1] - stamps[0]) / 1e6
             assert 990 <= span_ms <= 1500, span_ms
-            assert len(got) >= 0.25 * span_ms, 'joint states should arrive at ~1 kHz'
+            # one joint state per tick leaves the bridge (this test node may miss some when the
+            # host is loaded: best effort, depth 1); the bridge counts every TLM and every gap
+            assert int(d['tlm_frames']) >= span_ms and int(d['tlm_gaps']) == 0, d
             if all(s[2] == 60.0 for s in got):
                 break  # the steady command was applied throughout
             # the only other outcome: this host stalled the loop > 100 ms and the watchdog cut in
