@@ -789,13 +789,8 @@ class BridgeNode(Node):
         self.publish_latency.add(time.monotonic_ns() - arrival_ns)
 
     def session_callback(self, session: int) -> None:
-        """New session: forget old stamps; ARM once if ``arm_on_start`` (first connection only)."""
+        """New session: forget the last answered seq (the board is DISARMED now)."""
         self._last_answered = None
-        if self._arm_on_start and not self._armed_once:
-            self._armed_once = True
-            reason = self.link.arm(0.0)
-            self.get_logger().info('arm_on_start: ARM sent' if not reason else
-                                   f'arm_on_start: ARM failed: {reason}')
 
     def link_event_callback(self, text: str, level: str) -> None:
         """Log link events; publish diagnostics at once on MCU state changes and link loss."""
@@ -867,6 +862,15 @@ class BridgeNode(Node):
         if not link.link_up():
             c['link_down'] += 1
             return
+        if self._arm_on_start and not self._armed_once:
+            # arm_on_start arms with the first valid command of the first session: the controller
+            # is answering by then, so the watchdog cannot trip while DDS is still matching
+            self._armed_once = True
+            reason = link.arm(0.0)
+            if reason:
+                self.get_logger().warning(f'arm_on_start: ARM failed: {reason}')
+            else:
+                self.get_logger().info('arm_on_start: ARM sent with the first command')
         if link.send_cmd(wire, seq, session):
             self.cmd_latency.add(time.monotonic_ns() - arrival_ns)
             self._last_answered = (session, seq)

@@ -402,6 +402,9 @@ class BoardEmulator:
         ``librfpt_fw.so``; default :func:`rfpt_bridge.fw_core.default_library_path`.
     t_us_start : int, optional
         Emulated ``micros()`` at the first tick (to exercise the 2³² wrap).
+    rt_priority : int, optional
+        If > 0, run the tick thread with ``SCHED_FIFO`` at this priority (1-99; needs
+        CAP_SYS_NICE) so a loaded host delays the emulated MCU less; 0 (default): normal thread.
     log : callable, optional
         ``log(str)`` for status lines; default print to stdout.
 
@@ -416,7 +419,7 @@ class BoardEmulator:
     def __init__(self, plant_params: Optional[Mapping[str, object]] = None, *,
                  link_path: Optional[str] = None, port_file: Optional[str] = None,
                  faults: Optional[FaultConfig] = None, fw_lib=None, t_us_start: int = 0,
-                 log=None) -> None:
+                 rt_priority: int = 0, log=None) -> None:
         params = PLANT_PARAMS.validate(dict(plant_params or {}))
         if abs(params['dt_s'] - TICK_US * 1e-6) > 1e-12:
             raise ParamError('dt_s', f"the emulated board ticks every {TICK_US} us; got {params['dt_s']}")
@@ -426,6 +429,9 @@ class BoardEmulator:
         self.fw = FirmwareCore(fw_lib, host_connected=False)
         self.port = PtyPort(link_path, port_file)
         self.t_us_start = int(t_us_start) & 0xFFFFFFFF
+        if not 0 <= int(rt_priority) <= 99:
+            raise ValueError(f'rt_priority must be in [0, 99], got {rt_priority!r}')
+        self.rt_priority = int(rt_priority)
         self._log = log or (lambda s: print(f'{PREFIX} {s}', flush=True))
         rng = random.Random(self.faults.seed)
         f = self.faults
@@ -569,6 +575,11 @@ class BoardEmulator:
 
     def _loop(self) -> None:
         _reduce_timer_slack()
+        if self.rt_priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+            except (OSError, AttributeError) as exc:
+                self._log(f'SCHED_FIFO {self.rt_priority} refused ({exc}); running as a normal thread')
         f = self.faults
         mono = time.monotonic_ns
         sleep = time.sleep
@@ -822,6 +833,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
                     help='plant parameter override (rfpt_sim.params), repeatable')
     ap.add_argument('--t-us-start', type=int, default=0, help='emulated micros() at the first tick')
     ap.add_argument('--fw-lib', help='librfpt_fw.so (default: build/firmware-host/ or $RFPT_FW_LIB)')
+    ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                    help='run the 1 kHz thread SCHED_FIFO at priority N (needs CAP_SYS_NICE; 0: off)')
     g = ap.add_argument_group('fault injection')
     g.add_argument('--drop-p', type=float, default=0.0, help='per-byte drop probability')
     g.add_argument('--corrupt-p', type=float, default=0.0, help='per-byte bit-flip probability')
@@ -854,7 +867,8 @@ def main(args=None) -> int:
                              vanish_for_s=ns.vanish_for_s, reboot_on_vanish=ns.reboot_on_vanish,
                              seed=ns.seed)
         emu = BoardEmulator(overrides, link_path=ns.link, port_file=ns.port_file, faults=faults,
-                            fw_lib=ns.fw_lib, t_us_start=ns.t_us_start)
+                            fw_lib=ns.fw_lib, t_us_start=ns.t_us_start,
+                            rt_priority=ns.rt_priority)
     except (ParamError, ValueError) as exc:
         print(f'{PREFIX} error: {exc}', file=sys.stderr, flush=True)
         return 2

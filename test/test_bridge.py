@@ -204,7 +204,7 @@ def controller():
 class Rig:
     """Emulator + bridge processes on a link path in ``tmp``."""
 
-    def __init__(self, tmp, ctl, emulator_args=()):
+    def __init__(self, tmp, ctl, emulator_args=(), bridge_params=None):
         ctl.reset()  # nothing of an earlier rig (stale diagnostics, samples) may count
         self.link = str(tmp / 'ttyRFPT')
         self.emu_log = open(tmp / 'emulator.log', 'w+', encoding='utf-8')
@@ -215,7 +215,8 @@ class Rig:
             self.emulator = start_emulator_process({}, self.link, list(emulator_args),
                                                    stdout=self.emu_log, stderr=subprocess.STDOUT)
             self.bridge = start_bridge_process(
-                self.link, dict(BRIDGE_TEST_PARAMS, summary_file=str(self.summary)),
+                self.link, dict(BRIDGE_TEST_PARAMS, summary_file=str(self.summary),
+                                **(bridge_params or {})),
                 stdout=self.bridge_log, stderr=subprocess.STDOUT)
         except Exception:
             self.close()
@@ -273,7 +274,8 @@ def clean_rig(tmp_path_factory, controller):
 
 @pytest.fixture(scope='class')
 def corrupt_rig(tmp_path_factory, controller):
-    rig = Rig(tmp_path_factory.mktemp('corrupt'), controller, ['--corrupt-p', '3e-4', '--seed', '7'])
+    rig = Rig(tmp_path_factory.mktemp('corrupt'), controller, ['--corrupt-p', '3e-4', '--seed', '7'],
+              {'arm_on_start': True})
     try:
         yield rig
     finally:
@@ -427,7 +429,9 @@ class TestCleanLink:
 
 # ================================================================================================
 class TestCorruptedLink:
-    """Bit flips in both directions: CRC errors counted on both ends, the loop keeps running."""
+    """Bit flips in both directions: CRC errors counted on both ends, the loop keeps running.
+
+    This bridge runs with ``arm_on_start``."""
 
     @pytest.fixture
     def rig(self, corrupt_rig):
@@ -435,6 +439,9 @@ class TestCorruptedLink:
 
     def test_crc_errors_counted_link_continues(self, rig, controller):
         ctl = controller
+        # arm_on_start: the bridge arms with the first command it forwards, no ~/arm call
+        ctl.pwm = 60.0
+        wait_for(lambda: any(s[2] == 60.0 for s in ctl.since(-1)), 15.0, 'arm_on_start')
         start_loop(ctl, rig, 60.0)
         t0 = ctl.last_stamp()
         wait_mcu_time(ctl, t0, 1.5)
