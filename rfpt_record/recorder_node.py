@@ -59,6 +59,7 @@ import time
 from typing import Any, Iterable, Mapping
 
 import rclpy
+from rcl_interfaces.srv import GetParameters, ListParameters
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -325,13 +326,14 @@ def software_versions() -> dict:
 class _TopicState:
     __slots__ = ('index', 'topic', 'type_name', 'msg_type', 'sub', 'handle', 'convert', 'generic',
                  'received', 'written', 'dropped', 'bad', 'lost', 'last_seq', 'first_seq', 'single_publisher',
-                 'stamped')
+                 'stamped', 'max_take_delay_ns')
 
     def __init__(self, index: int, topic: str, type_name: str, msg_type):
         self.index, self.topic, self.type_name, self.msg_type = index, topic, type_name, msg_type
         self.sub = self.handle = None
         self.received = self.written = self.dropped = self.bad = self.lost = 0
         self.last_seq = self.first_seq = None
+        self.max_take_delay_ns = 0
         self.single_publisher = False
         self.generic = False
         if type_name == cdr.JOINT_STATE:
@@ -349,7 +351,8 @@ class _TopicState:
         # first_seq > 1: the publisher had sent samples before this subscription matched (or
         # before the recorder started)
         return {'received': self.received, 'written': self.written, 'dropped': self.dropped,
-                'lost': self.lost, 'bad': self.bad, 'first_seq': -1 if self.first_seq is None else self.first_seq}
+                'lost': self.lost, 'bad': self.bad, 'first_seq': -1 if self.first_seq is None else self.first_seq,
+                'max_take_delay_ms': round(self.max_take_delay_ns * 1e-6, 3)}
 
 
 _METADATA = -1
@@ -450,13 +453,17 @@ class RecorderNode(Node):
 
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)
-        # Parameter clients are created only once data flows: their ~24 extra endpoints slowed the
-        # discovery of a newly started sim enough (measured) to miss its first best-effort samples.
+        # Two service clients per watched node, created now: endpoints created while the loop runs
+        # were measured to stall this participant's reception long enough to lose best-effort
+        # samples (~0.4 s), and AsyncParameterClient would add four more clients per node.
         self._param_clients: dict = {}
-        self._capture_names = values['capture_parameters_from'].replace(',', ' ').split()
-        self._first_data_s = None
+        for name in values['capture_parameters_from'].replace(',', ' ').split():
+            self._param_clients[name] = {
+                'list': self.create_client(ListParameters, f'{name}/list_parameters'),
+                'get': self.create_client(GetParameters, f'{name}/get_parameters'),
+                'state': 'wait', 'future': None, 'names': []}
         self.param_timer = (self.create_timer(0.25, self.capture_parameters_callback)
-                            if self._capture_names else None)
+                            if self._param_clients else None)
 
         self._writer = threading.Thread(target=self._write_loop, name='recorder-writer', daemon=True)
         self._receiver = threading.Thread(target=self._receive_loop, name='recorder-receive', daemon=True)
@@ -474,6 +481,7 @@ class RecorderNode(Node):
         put = self._queue.put
         qsize = self._queue.qsize
         mono = time.monotonic_ns
+        wall = time.time_ns
         limit = self._max_queue
         stop = self._stop
         try:
@@ -489,12 +497,17 @@ class RecorderNode(Node):
                             break
                         now = mono()
                         t.received += 1
-                        seq = got[1].get('publication_sequence_number')
+                        info = got[1]
+                        # how long the sample sat in the DDS reader before this take (system clock)
+                        age = wall() - info.get('received_timestamp', 0)
+                        if age > t.max_take_delay_ns:
+                            t.max_take_delay_ns = age
+                        seq = info.get('publication_sequence_number')
                         if seq is not None:
                             last = t.last_seq
                             if last is None:
                                 t.first_seq = seq
-                            elif seq > last + 1 and t.single_publisher:
+                            elif seq > last + 1 and self._single_publisher(t):
                                 t.lost += seq - last - 1
                             t.last_seq = seq
                         if self.failure is not None or qsize() >= limit:
@@ -504,6 +517,14 @@ class RecorderNode(Node):
         except Exception as exc:  # context shut down under us (SIGINT): stop quietly
             if ctx.ok() and not stop.is_set():
                 self.get_logger().error(f'receive loop stopped: {type(exc).__name__}: {exc}')
+
+    def _single_publisher(self, t: _TopicState) -> bool:
+        """Is exactly one publisher on the topic (sequence numbers comparable)? Asked on a gap only."""
+        try:
+            t.single_publisher = self.count_publishers(t.topic) == 1
+        except Exception:
+            t.single_publisher = False
+        return t.single_publisher
 
     # ------------------------------------------------------------------ writer thread
     def _write_loop(self) -> None:
@@ -574,25 +595,13 @@ class RecorderNode(Node):
         """Fetch the parameters of the watched nodes once they are up; store as metadata."""
         from rclpy.parameter import parameter_value_to_python
 
-        if not self._param_clients:
-            # half a second after data started flowing: by then the loop's endpoints are matched
-            if self._first_data_s is None:
-                if any(t.received for t in self.topics if t.topic != '/diagnostics'):
-                    self._first_data_s = time.monotonic()
-                return
-            if time.monotonic() - self._first_data_s < 0.5:
-                return
-            from rclpy.parameter_client import AsyncParameterClient
-            for name in self._capture_names:
-                self._param_clients[name] = {'client': AsyncParameterClient(self, name), 'state': 'wait',
-                                             'future': None}
         pending = False
         for name, entry in self._param_clients.items():
-            state, fut, client = entry['state'], entry['future'], entry['client']
+            state, fut = entry['state'], entry['future']
             if state == 'wait':
                 pending = True
-                if client.services_are_ready():
-                    entry['future'], entry['state'] = client.list_parameters(), 'list'
+                if entry['list'].service_is_ready() and entry['get'].service_is_ready():
+                    entry['future'], entry['state'] = entry['list'].call_async(ListParameters.Request()), 'list'
             elif state == 'list' and fut.done():
                 pending = True
                 res = fut.result()
@@ -600,7 +609,8 @@ class RecorderNode(Node):
                     entry['state'] = 'wait'
                     continue
                 entry['names'] = list(res.result.names)
-                entry['future'], entry['state'] = client.get_parameters(entry['names']), 'get'
+                entry['future'] = entry['get'].call_async(GetParameters.Request(names=entry['names']))
+                entry['state'] = 'get'
             elif state == 'get' and fut.done():
                 res = fut.result()
                 if res is None:
@@ -652,7 +662,11 @@ class RecorderNode(Node):
         for t in self.topics:
             for key, value in t.counts().items():
                 vals[f'{t.topic} {key}'] = value
-            vals[f'{t.topic} publishers'] = publishers[t.topic]
+            vals[f'{t.topic} publishers'] = publishers[t.topic]  # in the graph
+            try:  # matched with this subscription: from here on its samples reach the file
+                vals[f'{t.topic} matched'] = t.sub.get_publisher_count() if t.sub is not None else 0
+            except Exception:
+                vals[f'{t.topic} matched'] = -1
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()

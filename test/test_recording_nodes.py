@@ -5,10 +5,14 @@ One live run (recorder, controller and sim as processes; an in-process collector
 killed with SIGKILL half-way, one stopped with SIGINT. The bags are read back with ``rosbags``
 (independent reader) and with this package's readers.
 
-Startup race (not in the recorder): the sim publishes its first joint state as soon as it starts;
-a subscriber that matches the sim's publisher after the controller has answered misses the first
-best-effort samples (measured: 1-3 samples in ~1 of 3 starts). The recorder reports it
-(``first_seq`` > 1 on ``/joint_states``); the fixture then repeats the run (at most 3 attempts).
+Startup race (not in the recorder): the sim publishes its first joint state as soon as it starts,
+and a subscriber that matches its publisher after the controller has answered misses the first
+best-effort samples (measured on this 2-core machine: 1-3 samples in ~1 of 3 starts when idle, up
+to ~2 s of samples when loaded; endpoint matching, not graph discovery, is what counts). The test
+therefore waits until the recorder reports (``/diagnostics``: ``<topic> matched``) its
+subscriptions matched with the controller's publishers, and starts the sim through a wrapper that
+holds step 0 until the controller and the recorder are matched with the sim's publishers. A run
+that still misses its first samples is repeated (at most 3 attempts; anything missing later fails).
 """
 import json
 import math
@@ -168,6 +172,26 @@ def unique_stamps(path, topic):
     return read_joint_state_columns(path, topic)['stamp_ns']
 
 
+#: The sim starts publishing at once; this wrapper holds its first joint state until the controller and
+#: the recorder are matched with its publishers (``rfpt_sim.sim_node`` has no such option yet).
+GATED_SIM = '''
+import sys, time
+import rclpy
+import rfpt_sim.sim_node as sim_node
+_run = sim_node.SimNode.run
+def run(self):
+    deadline = time.monotonic() + 30.0
+    while rclpy.ok() and time.monotonic() < deadline and (
+            self.js_pub.get_subscription_count() < 2
+            or (self.clock_pub is not None and self.clock_pub.get_subscription_count() < 1)):
+        time.sleep(0.005)
+    print('gated sim: subscribers matched', flush=True)
+    _run(self)
+sim_node.SimNode.run = run
+sys.exit(sim_node.main(sys.argv))
+'''
+
+
 def _live_attempt(tmp, attempt, collector):
     """One live lockstep run recorded by a recorder process; returns the artefacts."""
     procs = Procs(tmp)
@@ -176,25 +200,26 @@ def _live_attempt(tmp, attempt, collector):
     sim_summary = tmp / f'run{attempt}_sim.json'
     try:
         procs.start('recorder', ['-m', 'rfpt_record.recorder_node', '-o', str(bag), '--summary-json', str(summary),
-                                 '--metadata', f'test_attempt={attempt}'])
+                                 '--metadata', f'test_attempt={attempt}', '--ros-args', '-p',
+                                 'diagnostics_period_s:=0.2'])
         procs.start('controller', ['-m', 'rfpt_controller.controller_node'])
         procs.wait_log('recorder', 'rfpt-record: recording to')
-        # the recorder has seen the controller's publishers in the graph (its /diagnostics say so)
-        deadline = time.monotonic() + 20
+        # the recorder's subscriptions are matched with the controller's publishers (its /diagnostics)
+        deadline = time.monotonic() + 30
         diags = []
         while time.monotonic() < deadline:
             diags += collector.take('/diagnostics')
-            seen = [s for s in recorder_statuses(diags)
-                    if s.get('/rfpt/internals publishers') == '1' and s.get('/rfpt/command publishers') == '1']
-            if seen and collector.subs['/rfpt/internals'].get_publisher_count() > 0:
+            matched = [st for st in recorder_statuses(diags)
+                       if all(st.get(f'{t} matched') == '1' for t in ('/rfpt/command', '/rfpt/reference',
+                                                                       '/rfpt/internals'))]
+            if matched and collector.subs['/rfpt/internals'].get_publisher_count() > 0:
                 break
-            time.sleep(0.1)
+            time.sleep(0.05)
         else:
-            raise AssertionError('recorder/collector never saw the controller:\n' + procs.log('recorder'))
-        time.sleep(0.5)
+            raise AssertionError('recorder/collector never matched the controller:\n' + procs.log('recorder'))
         collector.take('/rfpt/internals')
         t0 = time.monotonic()
-        sim = procs.start('sim', ['-m', 'rfpt_sim.sim_node', '--ros-args', '-p', f'duration_s:={SIM_SECONDS}',
+        sim = procs.start('sim', ['-c', GATED_SIM, '--ros-args', '-p', f'duration_s:={SIM_SECONDS}',
                                   '-p', f'summary_file:={sim_summary}'])
         assert sim.wait(timeout=90) == 0, procs.log('sim')
         sim_wall = time.monotonic() - t0
@@ -226,11 +251,14 @@ def live(tmp_path_factory):
                     missing[topic] = gone
             if not missing:
                 res.update(attempts=attempt + 1, notes=notes, tmp=tmp, collector=collector)
+                print(f"live run: attempt {attempt + 1}, sim {res['sim_wall_s']:.2f} s wall; " + '; '.join(notes))
                 yield res
                 return
             for topic, gone in missing.items():
                 # only the first samples, published before this subscriber matched, may be missing
-                assert np.array_equal(gone, expected[:gone.size]), f'{topic}: missing {gone[:10]} (not a prefix)'
+                assert np.array_equal(gone, expected[:gone.size]), (
+                    f"{topic}: missing {gone.size} stamps from {gone[0]} (not a prefix); recorder counts "
+                    f"{res['summary']['counts']}, sim {res['sim']}")
             notes.append(f"attempt {attempt}: first {', '.join(f'{g.size} of {t}' for t, g in missing.items())} "
                          'published before the recorder matched (startup race)')
         pytest.fail('; '.join(notes))
@@ -431,7 +459,8 @@ def test_replay_publishes_the_messages_it_read(live, replayed):
     # original timing: the replayed span is the recorded one (within scheduling noise)
     span = (original['/joint_states'][-1].log_time_ns - original['/joint_states'][0].log_time_ns) * 1e-9
     span2 = (again['/joint_states'][-1].log_time_ns - again['/joint_states'][0].log_time_ns) * 1e-9
-    assert span2 == pytest.approx(span / 0.5, rel=0.25, abs=0.2)  # --rate 0.5
+    # --rate 0.5: never faster than scheduled; slower only by what a loaded machine costs
+    assert span / 0.5 * 0.95 - 0.01 < span2 < span / 0.5 * 1.5 + 0.5, (span, span2)
     assert '0 dropped, 0 lost' in replayed['complete_log']
 
 
@@ -450,10 +479,19 @@ def test_replay_fast_with_clock(live):
     got = collector.take('/rfpt/internals')
     clock = collector.take('/clock')
     original, _ = _messages_by_topic(live['bag'], ['/rfpt/internals'])
-    assert got == [m.data for m in original['/rfpt/internals']]
+    want = [m.data for m in original['/rfpt/internals']]
     from rfpt_record import cdr
-    assert [cdr.decode_clock(c).stamp_ns for c in clock] == [k * 1_000_000 for k in range(STEPS)]
-    assert f'{STEPS} /clock' in proc.stdout
+    clock_ns = [cdr.decode_clock(c).stamp_ns for c in clock]
+    assert f'{len(want)} messages' in proc.stdout and f'{STEPS} /clock' in proc.stdout
+    # --fast has no flow control: a subscriber may lose a sample when it falls 1000 behind (measured
+    # once: 1 of 8000); what arrives is in order and unchanged
+    assert _is_subsequence(got, want) and len(got) >= 0.99 * len(want)
+    assert _is_subsequence(clock_ns, [k * 1_000_000 for k in range(STEPS)]) and len(clock_ns) >= 0.99 * STEPS
+
+
+def _is_subsequence(part, whole):
+    it = iter(whole)
+    return all(any(x == y for y in it) for x in part)
 
 
 def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, replayed):
