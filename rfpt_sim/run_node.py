@@ -130,17 +130,28 @@ def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None
 
 
 def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
-                    timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None) -> dict:
+                    timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None,
+                    plant: str = 'sim', port: str | None = None) -> dict:
     """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
 
     With ``record`` a recorder process (``rfpt-record``) writes every testbench topic to that MCAP
     file, with the run's parameters as metadata; its counts are returned under ``recording``.
+
+    ``plant``: ``'sim'`` (the simulator node), ``'emulator'`` (the firmware core on a
+    pseudo-terminal driving the same plant, behind the serial bridge) or ``'serial'`` (the real
+    Teensy on ``port``, behind the bridge). The last two run on the MCU clock: realtime only.
 
     Raises
     ------
     RuntimeError
         A node failed to start or the run did not complete within ``timeout_s``.
     """
+    if plant not in ('sim', 'emulator', 'serial'):
+        raise ValueError(f"plant must be sim, emulator or serial, got {plant!r}")
+    if plant != 'sim' and mode != 'realtime':
+        raise ValueError(f'--plant {plant} runs on the MCU clock: use --mode realtime')
+    if plant == 'serial' and not port:
+        raise ValueError('--plant serial needs --port PATH (e.g. /dev/serial/by-id/usb-Teensyduino_...)')
     env = ros_environment(domain_id)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -155,7 +166,9 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
         fh.write(_params_yaml(cfg, mode, summary_file))
     py = sys.executable
     collector = InternalsCollector(reliable=False)
-    ctrl = sim = rec = None
+    ctrl = sim = rec = emu = None
+    link_summary_file = os.path.join(tmp, 'bridge-summary.json')
+    board_summary_file = os.path.join(tmp, 'emulator-summary.json')
     rec_summary_file = os.path.join(tmp, 'recorder-summary.json')
     ctrl_log = open(os.path.join(logs, 'controller.log'), 'w', encoding='utf-8')
     sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
@@ -186,10 +199,13 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
             time.sleep(0.05)
         time.sleep(0.5)
         t_loop = time.monotonic()
-        sim = subprocess.Popen([py, '-m', 'rfpt_sim.sim_node', '--ros-args', '--params-file', params],
-                               env=env, stdout=sim_log, stderr=subprocess.STDOUT)
+        if plant == 'sim':
+            sim = subprocess.Popen([py, '-m', 'rfpt_sim.sim_node', '--ros-args', '--params-file', params],
+                                   env=env, stdout=sim_log, stderr=subprocess.STDOUT)
+        else:
+            sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file)
         last_print = time.monotonic()
-        while sim.poll() is None:
+        while sim.poll() is None and not (plant != 'sim' and collector.count() >= n):
             time.sleep(0.1)
             now = time.monotonic()
             if ctrl.poll() is not None:
@@ -209,12 +225,21 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
             time.sleep(0.02)
         if progress:
             print(file=sys.stderr)
-        if sim.returncode != 0 or not os.path.exists(summary_file):
-            raise RuntimeError(f'simulator failed (exit {sim.returncode}); see {sim_log.name}')
-        with open(summary_file, encoding='utf-8') as fh:
-            sim_summary = json.load(fh)
+        if plant == 'sim':
+            if sim.returncode != 0 or not os.path.exists(summary_file):
+                raise RuntimeError(f'simulator failed (exit {sim.returncode}); see {sim_log.name}')
+            with open(summary_file, encoding='utf-8') as fh:
+                sim_summary = json.load(fh)
+        elif sim.poll() is not None:
+            raise RuntimeError(f'bridge exited with {sim.returncode}; see {sim_log.name}')
     finally:
         _stop_process(sim)
+        if emu is not None:
+            emu.terminate()
+            try:
+                emu.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                emu.kill()
         _stop_process(ctrl)
         if rec is not None:
             time.sleep(0.3)  # the last messages in flight
@@ -235,11 +260,15 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     t = (stamps - (0 if mode == 'lockstep' else stamps[0])) * 1e-9
     window = cfg.scoring_window()
     out = tracking_indices(t, errors, window)
-    out.update({'window_s': list(window), 'steps_run': sim_summary['steps'], 'wall_s': wall,
+    if plant != 'sim':
+        sim_summary = _bridge_summary(link_summary_file, board_summary_file if emu is not None else None)
+    out.update({'window_s': list(window), 'steps_run': sim_summary['steps'], 'wall_s': wall, 'plant': plant,
                 'loop_wall_s': loop_wall, 'realtime_factor': cfg.seconds / loop_wall, 'steps': cfg.controller['steps'],
                 'spring': cfg.plant['spring_enabled'], 'mode': mode, 'controller_steps_received': int(stamps.size),
                 'missing_internals': int(max(n - stamps.size, 0)), 'domain_id': int(env['ROS_DOMAIN_ID'])})
-    if mode == 'realtime':
+    if plant != 'sim':
+        out.update({k: sim_summary[k] for k in ('deadline_misses', 'miss_ratio', 'latency_us', 'link', 'board')})
+    elif mode == 'realtime':
         out.update({'deadline_misses': sim_summary['deadline_misses'], 'miss_ratio': sim_summary['miss_ratio'],
                     'latency_us': {k: sim_summary['latency_us'][k] for k in ('p50', 'p99', 'max')},
                     'late_commands': sim_summary['late_commands'],
@@ -258,6 +287,45 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     return out
 
 
+def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file):
+    """Emulated board (optional) and serial bridge processes in place of the simulator node."""
+    from rfpt_bridge.bridge_node import start_bridge_process
+    from rfpt_bridge.emulator_node import start_emulator_process
+
+    emu = None
+    if plant == 'emulator':
+        port = os.path.join(tmp, 'rfpt-tty')
+        overrides = {k: v for k, v in cfg.plant.items() if v != PLANT_PARAMS[k].default}
+        emu = start_emulator_process(overrides, port, ['--summary-file', board_summary_file], env=env,
+                                     stdout=log, stderr=subprocess.STDOUT)
+    bridge = start_bridge_process(port, {'arm_on_start': True, 'summary_file': link_summary_file,
+                                         'initial_position_rad': cfg.plant['initial_position_rad'],
+                                         'counts_per_rev': cfg.plant['encoder_counts_per_rev']},
+                                  env=env, stdout=log, stderr=subprocess.STDOUT)
+    return bridge, emu
+
+
+def _bridge_summary(link_file: str, board_file: str | None) -> dict:
+    """rfpt-run's loop statistics from the bridge's (and emulator's) exit summaries."""
+    try:
+        with open(link_file, encoding='utf-8') as fh:
+            link = json.load(fh)
+    except OSError as exc:
+        raise RuntimeError(f'bridge wrote no summary ({exc.strerror})') from None
+    board = None
+    if board_file:
+        try:
+            with open(board_file, encoding='utf-8') as fh:
+                board = json.load(fh)
+        except OSError:
+            board = None
+    lat = link.get('cmd_latency_us', {})
+    return {'steps': link.get('tlm_frames', board.get('ticks') if board else 0),
+            'deadline_misses': board.get('deadline_misses') if board else None,
+            'miss_ratio': board.get('miss_ratio') if board else None,
+            'latency_us': {k: lat.get(k) for k in ('p50', 'p99', 'max')}, 'link': link, 'board': board}
+
+
 def main(args=None) -> int:
     """Entry point of ``rfpt-run``."""
     ap = argparse.ArgumentParser(prog='rfpt-run', description=__doc__.splitlines()[0])
@@ -267,6 +335,10 @@ def main(args=None) -> int:
     ap.add_argument('--domain-id', type=int, help=f'ROS_DOMAIN_ID (default: environment, else {DEFAULT_DOMAIN_ID})')
     ap.add_argument('--no-progress', action='store_true', help='no progress line on stderr')
     ap.add_argument('--log-dir', help='where node logs go (default: a temp dir)')
+    ap.add_argument('--plant', choices=('sim', 'emulator', 'serial'), default='sim',
+                    help='sim: simulator node (default); emulator: firmware core on a pseudo-terminal behind the '
+                         'serial bridge; serial: the real Teensy on --port (both realtime only)')
+    ap.add_argument('--port', help='serial port of the Teensy for --plant serial (/dev/serial/by-id/...)')
     ap.add_argument('--record', metavar='FILE.mcap', help='record every testbench topic to this MCAP file')
     ap.add_argument('--report', action='store_true',
                     help='with --record: write the report (indices + figures) next to the recording')
@@ -283,7 +355,7 @@ def main(args=None) -> int:
             d = os.path.dirname(os.path.abspath(ns.record))
             os.makedirs(d, exist_ok=True)
         res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
-                              record=ns.record)
+                              record=ns.record, plant=ns.plant, port=ns.port)
     except (RuntimeError, ValueError) as exc:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 1
@@ -302,10 +374,13 @@ def main(args=None) -> int:
         line = (f"{res['mode']} s={res['steps']} spring={'on' if res['spring'] else 'off'} window {w[0]:g}-{w[1]:g} s: "
                 f"e_max={res['e_max']:.5f} rad  mu_e={res['mu_e']:.5f} rad  sigma_e={res['sigma_e']:.5f} rad  "
                 f"({res['steps_run']} steps in {res['wall_s']:.1f} s, {res['realtime_factor']:.2f}x real time)")
-        if res['mode'] == 'realtime':
+        if res['mode'] == 'realtime' and res.get('miss_ratio') is not None:
             lat = res['latency_us']
-            line += (f"\n  deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), latency p50 "
-                     f"{lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+            line += (f"\n  {res['plant']}: deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), "
+                     f"latency p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+        if res.get('link'):
+            lk = res['link']
+            line += '\n  link: ' + ', '.join(f'{k} {v}' for k, v in lk.items() if 'error' in k or k.startswith('gap'))
         print(line)
         if 'recording' in res:
             r = res['recording']
