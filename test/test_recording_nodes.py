@@ -106,7 +106,13 @@ class Collector:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-        from rfpt_record.recorder_node import RELIABLE_RECORD_QOS, _import_type
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from rfpt_record.recorder_node import _import_type
+
+        # deep reader history: a fast replay (~35 000 messages/s) must survive this process
+        # being descheduled for a while on a loaded machine (depth 1000 lost a quarter once)
+        qos = QoSProfile(depth=20_000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
         self._rclpy = rclpy
         self.ctx = rclpy.context.Context()
@@ -115,7 +121,7 @@ class Collector:
         self.subs = {}
         for topic in topics:
             self.subs[topic] = self.node.create_subscription(_import_type(TYPES[topic]), topic, lambda m: None,
-                                                             RELIABLE_RECORD_QOS, raw=True)
+                                                             qos, raw=True)
         self.data = {topic: [] for topic in topics}
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -173,7 +179,8 @@ def unique_stamps(path, topic):
 
 
 #: The sim starts publishing at once; this wrapper holds its first joint state until the controller and
-#: the recorder are matched with its publishers (``rfpt_sim.sim_node`` has no such option yet).
+#: the recorder are matched with its publishers (``rfpt_sim.sim_node`` has no such option yet):
+#: joint_states → controller + recorder, /clock → recorder + this module's collector.
 GATED_SIM = '''
 import sys, time
 import rclpy
@@ -183,7 +190,7 @@ def run(self):
     deadline = time.monotonic() + 30.0
     while rclpy.ok() and time.monotonic() < deadline and (
             self.js_pub.get_subscription_count() < 2
-            or (self.clock_pub is not None and self.clock_pub.get_subscription_count() < 1)):
+            or (self.clock_pub is not None and self.clock_pub.get_subscription_count() < 2)):
         time.sleep(0.005)
     print('gated sim: subscribers matched', flush=True)
     _run(self)
@@ -483,15 +490,9 @@ def test_replay_fast_with_clock(live):
     from rfpt_record import cdr
     clock_ns = [cdr.decode_clock(c).stamp_ns for c in clock]
     assert f'{len(want)} messages' in proc.stdout and f'{STEPS} /clock' in proc.stdout
-    # --fast has no flow control: a subscriber may lose a sample when it falls 1000 behind (measured
-    # once: 1 of 8000); what arrives is in order and unchanged
-    assert _is_subsequence(got, want) and len(got) >= 0.99 * len(want)
-    assert _is_subsequence(clock_ns, [k * 1_000_000 for k in range(STEPS)]) and len(clock_ns) >= 0.99 * STEPS
-
-
-def _is_subsequence(part, whole):
-    it = iter(whole)
-    return all(any(x == y for y in it) for x in part)
+    # --fast has no flow control; this subscriber's deep history takes the whole burst
+    assert got == want
+    assert clock_ns == [k * 1_000_000 for k in range(STEPS)]
 
 
 def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, replayed):
