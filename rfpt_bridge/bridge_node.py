@@ -762,6 +762,11 @@ class BridgeNode(Node):
         self._arm_on_start = values['arm_on_start']
         self._warned: Dict[str, float] = {}
         self._diag_lock = threading.Lock()
+        self.duration_ns = int(round(values['duration_s'] * 1e9))
+        self.start_timeout_s = values['start_timeout_s']
+        self.done = threading.Event()
+        self.failed = ''
+        self.faults_seen = 0            # latching fault bits seen during the run
         self.link = SerialLink(values, self.telemetry_callback, self.link_event_callback,
                                on_session=self.session_callback)
         self.get_logger().info(f"bridge up: port {values['port']}, joint '{self.joint_name}', "
@@ -776,6 +781,10 @@ class BridgeNode(Node):
             stamps[stamp_ns] = (tlm.seq, arrival_ns, tlm.session)
             while len(stamps) > self._stamp_map_size:
                 stamps.popitem(last=False)
+        self.faults_seen |= tlm.fault_bits & int(P.LATCHING_FAULTS)
+        if self.duration_ns and stamp_ns >= self.duration_ns:
+            self.done.set()   # duration reached: this and later frames are not published
+            return
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         data = encode_joint_state_fields(
             sec, nsec, '', self._names, (self._q0 + tlm.encoder_counts * self._rad_per_count,), (),
@@ -892,7 +901,15 @@ class BridgeNode(Node):
         """Start the reader thread and forward commands from this thread until shutdown."""
         self.link.start()
         take = self.command_sub.take
-        while rclpy.ok():
+        t_start = time.monotonic()
+        while rclpy.ok() and not self.done.is_set():
+            if (self.start_timeout_s and not self.cmd_counts['sent']
+                    and time.monotonic() - t_start > self.start_timeout_s):
+                self.failed = (f'no command forwarded within start_timeout_s '
+                               f'({self.start_timeout_s:g} s); link: {self.link.state_name()}, '
+                               f'session ready: {self.link.session_ready}')
+                self.get_logger().error(self.failed)
+                return
             data = take(0.05)
             if data is not None:
                 try:
@@ -904,6 +921,8 @@ class BridgeNode(Node):
                     self.command_callback(msg)
             if self.params.pending:
                 self._apply_changes(self.params.take_pending())
+        if self.done.is_set():
+            self.get_logger().info(f'duration_s reached ({self.duration_ns / 1e9:g} s of MCU time)')
 
     # ------------------------------------------------------------------ services
     def arm_callback(self, request, response):
@@ -930,6 +949,8 @@ class BridgeNode(Node):
         """Link counters, MCU state, command counters and latencies."""
         out = self.link.snapshot()
         out.update({f'cmd_{k}': v for k, v in self.cmd_counts.items()})
+        out['failed'] = self.failed
+        out['latched_faults_seen'] = '|'.join(f.name for f in P.Fault if self.faults_seen & f) or 'none'
         out['cmd_latency_us'] = self.cmd_latency.summary_us()
         out['publish_latency_us'] = self.publish_latency.summary_us()
         return out
@@ -1009,6 +1030,7 @@ def main(args=None):
                                    daemon=True)
         spinner.start()
         node.run()
+        code = 1 if node.failed else 0
     except StartupParamError as exc:
         print(f'rfpt-bridge: error: {exc}', flush=True)
         code = 2

@@ -70,4 +70,9 @@ BRIDGE_PARAMS = ParamTable('Serial bridge node (rfpt_bridge.bridge_node)', [
       'the link is not torn down for it', min=0.0001, max=1.0, read_only=True),
     P('summary_file', str, '', '', 'Write a JSON summary of the link counters here at exit; '
       'empty: none', read_only=True),
+    P('duration_s', float, 0.0, 's', 'Stop (DISARM, write the summary, exit) once the joint-state '
+      'stamps reach this much MCU time; 0 runs until SIGINT/SIGTERM', min=0.0, max=1e7,
+      read_only=True),
+    P('start_timeout_s', float, 0.0, 's', 'Exit with an error if no command could be forwarded '
+      'within this long after start; 0 waits forever', min=0.0, max=3600.0, read_only=True),
 ], checks=(_check_backoff, _check_silence))

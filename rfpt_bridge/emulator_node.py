@@ -78,8 +78,10 @@ __all__ = ['FaultConfig', 'ByteFaulter', 'PtyPort', 'BoardEmulator', 'start_emul
 
 TICK_NS = 1_000_000
 TICK_US = 1000
-#: Bytes the emulated USB endpoint buffers towards a host that does not read; more is dropped.
-TX_BACKLOG_MAX = 16384
+#: Bytes buffered towards a host that does not read (on top of the pseudo-terminal's own ~20 KiB);
+#: more is dropped (lost telemetry). A Linux USB CDC host buffers about this much in its tty layer
+#: (64 KiB flip buffers), ~1.7 s of telemetry, so a stalled host process loses nothing sooner.
+TX_BACKLOG_MAX = 65536
 #: A tick more than this many periods behind the schedule resets the schedule (process stopped).
 RESYNC_TICKS = 1000
 PREFIX = 'rfpt-emulator:'
@@ -450,7 +452,7 @@ class BoardEmulator:
         self.counters: Dict[str, int] = {
             'ticks': 0, 'fw_ticks': 0, 'deadline_misses': 0, 'resyncs': 0, 'rx_bytes': 0,
             'tx_bytes': 0, 'tx_backlog_dropped_bytes': 0, 'freezes': 0, 'vanishes': 0,
-            'reboots': 0, 'host_connects': 0, 'host_disconnects': 0}
+            'reboots': 0, 'host_connects': 0, 'host_disconnects': 0, 'max_late_us': 0}
         self._host = False
         self.pwm_trace: Optional[List[Tuple[int, int]]] = None
 
@@ -601,6 +603,8 @@ class BoardEmulator:
             late = now - deadline
             if late > TICK_NS:
                 c['deadline_misses'] += 1
+                if late > c['max_late_us'] * 1000:
+                    c['max_late_us'] = late // 1000
                 if late > RESYNC_TICKS * TICK_NS:
                     c['resyncs'] += 1
                     base, kbase = now, k

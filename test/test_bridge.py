@@ -39,8 +39,10 @@ DOMAIN_ID = str(os.getpid() % 100 + 100)
 DIAG_NAME = 'rfpt_bridge: serial link'
 Q0_RAD = 4.0 * math.pi
 CYCLE = object()   # FakeController.pwm: a different PWM in each answer
-BRIDGE_TEST_PARAMS = {'diagnostics_period_s': 0.1, 'reconnect_backoff_min_s': 0.02,
-                      'reconnect_backoff_max_s': 0.2}
+# telemetry_lost_s 2 s: a host stall of a few 100 ms (other jobs on this 2-core machine) must not
+# reopen the port in tests that count reconnects; the vanish test is detected by the hang-up
+BRIDGE_TEST_PARAMS = {'diagnostics_period_s': 0.2, 'reconnect_backoff_min_s': 0.02,
+                      'reconnect_backoff_max_s': 0.2, 'telemetry_lost_s': 2.0}
 
 
 @pytest.fixture(scope='module', autouse=True)
@@ -292,8 +294,10 @@ class TestCleanLink:
 
     def test_link_runs_without_errors(self, rig, controller):
         ctl = controller
-        for _attempt in range(3):
+        outcomes = []
+        for _attempt in range(4):
             start_loop(ctl, rig, 60.0)
+            gaps_before = int(ctl.fresh_diag()['tlm_gaps'])
             t0 = ctl.last_stamp()
             wait_mcu_time(ctl, t0, 1.0)
             got = ctl.since(t0)
@@ -306,18 +310,23 @@ class TestCleanLink:
             assert 990 <= span_ms <= 1500, span_ms
             # one joint state per tick leaves the bridge (this test node may miss some when the
             # host is loaded: best effort, depth 1); the bridge counts every TLM and every gap
-            assert int(d['tlm_frames']) >= span_ms and int(d['tlm_gaps']) == 0, d
-            if all(s[2] == 60.0 for s in got):
-                break  # the steady command was applied throughout
-            # the only other outcome: this host stalled the loop > 100 ms and the watchdog cut in
-            assert {s[2] for s in got} <= {60.0, 0.0} and 'WATCHDOG' in d['mcu_faults'], d
+            assert int(d['tlm_frames']) >= span_ms, d
+            # CRC and frame errors have no excuse, whatever the load
+            for key in ('host_crc_errors', 'host_frame_errors', 'mcu_crc_errors_since_connect',
+                        'mcu_frame_errors_since_connect', 'reconnects', 'cmd_nonfinite'):
+                assert int(d[key]) == 0, (key, d)
+            gaps = int(d['tlm_gaps']) - gaps_before
+            if gaps == 0 and all(s[2] == 60.0 for s in got):
+                break  # every frame arrived and the steady command was applied throughout
+            # the only other outcomes: this host stalled a process for > 100 ms, so the watchdog
+            # cut in, or for > 0.4 s, so the emulated USB buffer (16 KiB) overflowed (gaps)
+            assert {s[2] for s in got} <= {60.0, 0.0}, d
+            assert gaps or 'WATCHDOG' in d['mcu_faults'], d
+            outcomes.append(f"gaps {gaps}, faults {d['mcu_faults']}")
         else:
-            pytest.fail('host too loaded: no stall-free second in 3 attempts')
+            pytest.fail(f'host too loaded: no stall-free second in 4 attempts: {outcomes}')
         # position from counts around q(0) = 4π
         assert abs(got[0][1] - Q0_RAD) < 2 * math.pi
-        for key in ('host_crc_errors', 'host_frame_errors', 'mcu_crc_errors_since_connect',
-                    'mcu_frame_errors_since_connect', 'tlm_gaps', 'reconnects', 'cmd_nonfinite'):
-            assert int(d[key]) == 0, (key, d)
         assert int(d['cmd_sent']) > 500
         # a CMD answering TLM n is reported as applied in TLM n+2 at the earliest (PROTOCOL §6);
         # how often that is met is a matter of host load, not of the link
@@ -332,13 +341,14 @@ class TestCleanLink:
         before = ctl.fresh_diag()
         for bad in (math.nan, math.inf, 1e6):
             for _attempt in range(3):
-                ctl.pwm = bad
                 t = ctl.last_stamp()
-                time.sleep(0.03)           # well inside the 100 ms watchdog
+                ctl.pwm = bad
+                # a few bad answers, well inside the 100 ms watchdog
+                wait_for(lambda: sum(1 for s in ctl.since(t) if s[3] is not None and s[3] != 60.0)
+                         >= 5, 10.0, 'bad answers')
                 ctl.pwm = 60.0
-                time.sleep(0.02)
+                wait_mcu_time(ctl, ctl.last_stamp(), 0.02)
                 got = ctl.since(t)
-                assert any(s[3] is not None and s[3] != 60.0 for s in got), 'no bad answer sent'
                 if all(s[2] == 60.0 for s in got):
                     break
                 # PWM 0 while the board stays ARMED would mean something was sent for the bad
@@ -383,7 +393,12 @@ class TestCleanLink:
         t_applied = after[changes[-1]][0] - 1_000_000
         last_nonzero_ms = (after[i_zero - 1][0] - t_applied) / 1e6
         # PROTOCOL §7: output 0 at most 100 ms + 1 tick after the last command
-        assert 50.0 <= last_nonzero_ms <= 101.0, last_nonzero_ms
+        assert last_nonzero_ms <= 101.0, last_nonzero_ms
+        seen = [s[0] for s in after[changes[-1] - 1:i_zero + 1]]  # from the sample before the change
+        if all(b - a == 1_000_000 for a, b in zip(seen, seen[1:])):
+            # no sample missed in between: the window is measured exactly, and the watchdog did
+            # not cut in early either
+            assert last_nonzero_ms >= 99.0, last_nonzero_ms
         d = ctl.fresh_diag()
         assert d['mcu_state'] == 'FAULT' and 'WATCHDOG' in d['mcu_faults'], d
         # latched: commands again, still FAULT and PWM 0
@@ -400,28 +415,34 @@ class TestCleanLink:
 
     def test_port_vanishes_and_returns_disarmed(self, rig, controller):
         ctl = controller
-        if ctl.diag_value('mcu_state', str) != 'ARMED':
+        for _attempt in range(3):
             start_loop(ctl, rig, 60.0)
-        before = ctl.fresh_diag()
-        t_before = ctl.last_stamp()
-        rig.emulator.send_signal(signal.SIGUSR1)    # vanish for 1 s (emulator default)
-        wait_for(lambda: ctl.diag_value('session_ready', str) == 'False', 3.0, 'link loss')
-        try:
-            wait_for(lambda: (ctl.diag_value('session_ready', str) == 'True'
-                              and ctl.diag_value('reconnects') > int(before['reconnects'])
-                              and ctl.diag_value('connects') > int(before['connects'])),
-                     6.0, 'reconnect')
-        except AssertionError:
-            print(rig.logs())
-            raise
-        t = ctl.last_stamp()
-        wait_for(lambda: len(ctl.since(t)) > 50, 3.0, 'joint states after reconnect')
-        d = ctl.fresh_diag()
-        assert d['mcu_state'] == 'DISARMED', d
-        assert 'HOST_LINK_LOST' in d['mcu_faults'], d
-        after = ctl.since(t)
-        assert all(s[2] == 0.0 for s in after), 'board must come back with PWM 0'
-        assert after[0][0] > t_before, 'stamps continue across the reconnect'
+            before = ctl.fresh_diag()
+            t_before = ctl.last_stamp()
+            rig.emulator.send_signal(signal.SIGUSR1)    # vanish for 1 s (emulator default)
+            try:
+                wait_for(lambda: ctl.diag_value('session_ready', str) == 'False', 3.0, 'link loss')
+                wait_for(lambda: (ctl.diag_value('session_ready', str) == 'True'
+                                  and ctl.diag_value('reconnects') > int(before['reconnects'])
+                                  and ctl.diag_value('connects') > int(before['connects'])),
+                         6.0, 'reconnect')
+            except AssertionError:
+                print(rig.logs())
+                raise
+            t = ctl.last_stamp()
+            wait_mcu_time(ctl, t, 0.1)
+            d = ctl.fresh_diag()
+            after = ctl.since(t)
+            assert all(s[2] == 0.0 for s in after), 'board must come back with PWM 0'
+            assert after[0][0] > t_before, 'stamps continue across the reconnect'
+            if d['mcu_state'] == 'DISARMED':
+                assert 'HOST_LINK_LOST' in d['mcu_faults'], d
+                break
+            # a board that had faulted stays FAULT across the link loss (PROTOCOL §6); here only
+            # a host stall > 100 ms before the vanish can have tripped the watchdog
+            assert d['mcu_state'] == 'FAULT' and 'WATCHDOG' in d['mcu_faults'], d
+        else:
+            pytest.fail('host too loaded: the watchdog tripped before each vanish')
         # commands are refused by the DISARMED board until ARM
         start_loop(ctl, rig, 60.0)
         assert int(ctl.fresh_diag()['host_crc_errors']) == 0
@@ -451,7 +472,7 @@ class TestCorruptedLink:
         assert int(d['host_crc_errors']) > 0, d
         assert int(d['mcu_crc_errors_since_connect']) + int(d['mcu_frame_errors_since_connect']) > 0, d
         assert int(d['tlm_gaps']) > 0          # corrupted telemetry is dropped, not used
-        assert int(d['reconnects']) == 0, d     # ... and the link is not torn down for it
+        assert int(d['reconnects']) == 0, (d, rig.logs())  # ... the link is not torn down for it
         assert 'RX_STORM' not in d['mcu_faults'], d
         if d['mcu_state'] != 'ARMED':            # only a host stall > 100 ms may stop the loop
             assert d['mcu_faults'] == 'WATCHDOG', d
