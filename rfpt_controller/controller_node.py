@@ -15,13 +15,11 @@ Services: ``~/enable`` (std_srvs/SetBool), ``~/reset`` (std_srvs/Trigger).
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -30,8 +28,8 @@ from std_srvs.srv import SetBool, Trigger
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 
 from .controller import STATUS_BAD_MEASUREMENT, RfptController
-from .fast_loop_node import DirectSubscription
-from .node_params import StartupParamError, ValidatedParams, declare_tables, handle_help
+from .fast_loop_node import DirectSubscription, run_loop_node
+from .node_params import ValidatedParams, declare_tables, handle_help
 from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
 #: QoS of the 1 kHz loop topics: best effort, depth 1 (DESIGN.md §4).
@@ -243,45 +241,12 @@ class ControllerNode(Node):
         self.diag_pub.publish(arr)
 
 
-def _spin_quietly(executor) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-
-
 def main(args=None):
     """Entry point of ``controller`` / ``rfpt-controller``."""
     if handle_help(args, 'rfpt-controller', __doc__, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
         return 0
-    # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
-    # for a busy sibling (measured: fewer deadline misses and late commands)
-    sys.setswitchinterval(1e-4)
-    rclpy.init(args=args)
-    node = executor = spinner = None
-    try:
-        node = ControllerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='controller-executor', daemon=True)
-        spinner.start()
-        node.run()
-    except StartupParamError as exc:
-        print(f'rfpt-controller: error: {exc}', flush=True)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            print(f'controller stopped: {node.counts}, {node.timing}', flush=True)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-            spinner.join(timeout=2.0)
-        if node is not None:
-            node.joint_state_sub.destroy()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_loop_node(ControllerNode, 'rfpt-controller', args, loop_subs=('joint_state_sub',),
+                         on_exit=lambda n: print(f'controller stopped: {n.counts}, {n.timing}', flush=True))
 
 
 if __name__ == '__main__':

@@ -62,3 +62,69 @@ class DirectSubscription:
         if not self._closed:
             self._closed = True
             self._sub.destroy()
+
+
+def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None) -> int:
+    """Shared ``main`` of the loop nodes: the node's own loop in this thread, the executor beside it.
+
+    Parameters
+    ----------
+    make_node : callable
+        Builds the node (after ``rclpy.init``); the node has ``run()`` (returns an exit code or
+        None) and may raise :class:`rfpt_controller.node_params.StartupParamError`.
+    prog : str
+        Program name for error messages.
+    loop_subs : iterable of str
+        Attribute names of the node's :class:`DirectSubscription` objects, destroyed at exit.
+    on_exit : callable, optional
+        ``f(node)`` called once at exit (e.g. print a summary).
+
+    Returns
+    -------
+    int
+        0 clean, 1 the node reported a failure, 2 bad start-up parameters.
+    """
+    import sys
+    import threading
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from .node_params import StartupParamError
+
+    def spin(executor):
+        try:
+            executor.spin()
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+
+    # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
+    # for a busy sibling (measured: fewer deadline misses and late commands)
+    sys.setswitchinterval(1e-4)
+    rclpy.init(args=args)
+    node = executor = spinner = None
+    code = 0
+    try:
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=spin, args=(executor,), name=f'{prog}-executor', daemon=True)
+        spinner.start()
+        code = node.run() or 0
+    except StartupParamError as exc:
+        print(f'{prog}: error: {exc}', flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None and on_exit is not None:
+            on_exit(node)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+            spinner.join(timeout=2.0)
+        if node is not None:
+            for name in loop_subs:
+                getattr(node, name).destroy()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

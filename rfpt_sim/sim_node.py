@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import threading
 import time
 
@@ -25,15 +24,14 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
-from rfpt_controller.fast_loop_node import DirectSubscription
+from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
-from rfpt_controller.node_params import StartupParamError, ValidatedParams, declare_tables, handle_help
+from rfpt_controller.node_params import ValidatedParams, declare_tables, handle_help
 
 from .params import PLANT_PARAMS, SIM_NODE_PARAMS
 from .plant import GearMotorPlant
@@ -187,6 +185,7 @@ class SimNode(Node):
             elif self.mode == 'lockstep':
                 self.lockstep_retry_callback()
         self.done.wait(1.0)
+        return 1 if self.failed else 0
 
     def lockstep_retry_callback(self) -> None:
         """Re-publish the current joint state if its command has not come (lost best-effort sample)."""
@@ -275,45 +274,11 @@ class SimNode(Node):
         self.diag_pub.publish(arr)
 
 
-def _spin_quietly(executor) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-
-
 def main(args=None):
     """Entry point of ``sim`` / ``rfpt-sim``; exits when ``duration_s`` has been simulated."""
     if handle_help(args, 'rfpt-sim', __doc__, (PLANT_PARAMS, SIM_NODE_PARAMS)):
         return 0
-    # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
-    # for a busy sibling (measured: fewer deadline misses and late commands)
-    sys.setswitchinterval(1e-4)
-    rclpy.init(args=args)
-    node = executor = spinner = None
-    code = 0
-    try:
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='sim-executor', daemon=True)
-        spinner.start()
-        node.run()
-        code = 1 if node.failed else 0
-    except StartupParamError as exc:
-        print(f'rfpt-sim: error: {exc}', flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-            spinner.join(timeout=2.0)
-        if node is not None:
-            node.command_sub.destroy()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_loop_node(SimNode, 'rfpt-sim', args, loop_subs=('command_sub',))
 
 
 if __name__ == '__main__':
