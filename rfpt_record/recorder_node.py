@@ -403,6 +403,9 @@ class RecorderNode(Node):
     def __init__(self, output_path=None, topics: Iterable[str] | None = None,
                  metadata: Mapping[str, Any] | None = None, *, overwrite: bool | None = None,
                  node_name: str = 'recorder', **kwargs):
+        # No parameter services by default: every endpoint of this participant adds discovery work,
+        # and discovery traffic coincided with the rare loss of best-effort samples under load.
+        kwargs.setdefault('start_parameter_services', False)
         super().__init__(node_name, **kwargs)
         values = declare_tables(self, (RECORDER_PARAMS,))
         self.values = values
@@ -470,6 +473,8 @@ class RecorderNode(Node):
         self.param_timer = (self.create_timer(0.25, self.capture_parameters_callback)
                             if self._param_clients else None)
 
+        self._announced: set = set()
+        self.match_timer = self.create_timer(0.05, self.match_callback)
         self._writer = threading.Thread(target=self._write_loop, name='recorder-writer', daemon=True)
         self._receiver = threading.Thread(target=self._receive_loop, name='recorder-receive', daemon=True)
         self._writer.start()
@@ -661,6 +666,41 @@ class RecorderNode(Node):
         if not pending:
             self.param_timer.cancel()
 
+    def matched_publishers(self) -> dict:
+        """``{topic: number of publishers matched with this recorder's subscription}``.
+
+        Matched (not merely discovered) is what counts: a publisher's samples reach the file from
+        its match on, so a launcher should start the loop only once the loop's publishers matched.
+        """
+        out = {}
+        for t in self.topics:
+            try:
+                out[t.topic] = t.sub.get_publisher_count() if t.sub is not None else 0
+            except Exception:
+                out[t.topic] = 0
+        return out
+
+    def wait_for_publishers(self, topics: Iterable[str] | None = None, timeout_s: float = 10.0) -> bool:
+        """Block until each of ``topics`` (default all) has a matched publisher; False on timeout."""
+        wanted = list(topics) if topics is not None else [t.topic for t in self.topics]
+        deadline = time.monotonic() + timeout_s
+        while True:
+            matched = self.matched_publishers()
+            if all(matched.get(topic, 0) > 0 for topic in wanted):
+                return True
+            if time.monotonic() >= deadline or not self.context.ok():
+                return False
+            time.sleep(0.01)
+
+    def match_callback(self) -> None:
+        """Log (and print, for launchers reading stdout) each topic's first matched publisher."""
+        for topic, n in self.matched_publishers().items():
+            if n > 0 and topic not in self._announced:
+                self._announced.add(topic)
+                _say(f'rfpt-record: matched {topic} ({n} publisher{"s" if n > 1 else ""})')
+        if len(self._announced) == len(self.topics):
+            self.match_timer.cancel()
+
     def counts(self) -> dict:
         """``{topic: {received, written, dropped, lost, bad}}`` so far."""
         return {t.topic: t.counts() for t in self.topics}
@@ -684,6 +724,7 @@ class RecorderNode(Node):
             st.level, st.message = DiagnosticStatus.WARN, f'{dropped} dropped, {lost} lost'
         else:
             st.level, st.message = DiagnosticStatus.OK, f'recording to {self.path}: {written} messages'
+        matched = self.matched_publishers()
         vals = {'path': self.path, 'queue_messages': self._queue.qsize(), 'flushes': self.recorder.flush_count}
         try:
             vals['file_bytes'] = os.path.getsize(self.path)
@@ -693,10 +734,7 @@ class RecorderNode(Node):
             for key, value in t.counts().items():
                 vals[f'{t.topic} {key}'] = value
             vals[f'{t.topic} publishers'] = publishers[t.topic]  # in the graph
-            try:  # matched with this subscription: from here on its samples reach the file
-                vals[f'{t.topic} matched'] = t.sub.get_publisher_count() if t.sub is not None else 0
-            except Exception:
-                vals[f'{t.topic} matched'] = -1
+            vals[f'{t.topic} matched'] = matched[t.topic]  # with this subscription: samples reach the file
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -830,7 +868,7 @@ def main(args=None) -> int:
         executor.add_node(node)
         spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='recorder-executor', daemon=True)
         spinner.start()
-        print(f'rfpt-record: recording to {node.path}', flush=True)
+        _say(f'rfpt-record: recording to {node.path}')
         while rclpy.ok() and not node.finished.wait(0.1):
             pass
     except RecordingError as exc:
@@ -867,6 +905,12 @@ def main(args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _say(line: str) -> None:
+    """One whole line to stdout (the executor thread and the main thread both print)."""
+    sys.stdout.write(line + '\n')
+    sys.stdout.flush()
 
 
 def _spin_quietly(executor) -> None:

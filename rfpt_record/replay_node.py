@@ -79,13 +79,15 @@ class ReplayNode(Node):
     """
 
     def __init__(self, path, topics: Iterable[str] | None = None, *, rate: float = 1.0, fast: bool = False,
-                 clock: bool = False, qos: str = 'auto', node_name: str = 'replay', **kwargs):
+                 clock: bool = False, qos: str = 'auto', linger_s: float = 3.5, node_name: str = 'replay',
+                 **kwargs):
         super().__init__(node_name, **kwargs)
         if not (rate > 0.0 and rate < float('inf')):
             raise ValueError(f'rate must be > 0, got {rate}')
         if qos not in ('auto', 'reliable', 'best_effort'):
             raise ValueError(f"qos must be auto, reliable or best_effort, got {qos!r}")
         self.path = path
+        self.linger_s = float(linger_s)
         self.rate = float(rate)
         self.fast = bool(fast)
         available = scan_topics(path)
@@ -135,10 +137,12 @@ class ReplayNode(Node):
             if not loop:
                 break
         # let reliable subscribers fetch what they have not acknowledged before the process exits
-        # (at most 1 s in all: a Clock publisher was measured never to report all acked)
-        deadline = time.monotonic() + 1.0
+        # (Fast DDS acknowledges with its heartbeat period, 3 s here: a sample lost in transport is
+        # resent only while the writer lives, so linger up to ``linger_s`` for the acks)
+        deadline = time.monotonic() + self.linger_s
         for topic, pub in list(self.publishers_by_topic.items()) + [('/clock', self.clock_pub)]:
-            if pub is None or not rclpy.ok() or (topic in BEST_EFFORT_TOPICS and pub is not self.clock_pub):
+            if (pub is None or not rclpy.ok() or pub.get_subscription_count() == 0
+                    or (topic in BEST_EFFORT_TOPICS and pub is not self.clock_pub)):
                 continue
             left = deadline - time.monotonic()
             if left <= 0:
@@ -216,13 +220,16 @@ def main(args=None) -> int:
                     help='first wait up to S s until every topic has a subscriber')
     ap.add_argument('--min-subscribers', type=int, default=1, metavar='N',
                     help='with --wait-subscribers: wait for N subscribers per topic (default 1)')
+    ap.add_argument('--linger', type=float, default=3.5, metavar='S',
+                    help='at the end wait up to S s for reliable subscribers to acknowledge (default 3.5)')
     ap.add_argument('--delay', type=float, default=0.2, metavar='S', help='then wait S s (default 0.2)')
     ns = ap.parse_args(remove_ros_args(['rfpt-replay'] + argv)[1:])
     rclpy.init(args=['rfpt-replay'] + argv)
     node = None
     code = 0
     try:
-        node = ReplayNode(ns.file, ns.topics, rate=ns.rate, fast=ns.fast, clock=ns.clock, qos=ns.qos)
+        node = ReplayNode(ns.file, ns.topics, rate=ns.rate, fast=ns.fast, clock=ns.clock, qos=ns.qos,
+                          linger_s=ns.linger)
         if ns.wait_subscribers > 0 and not node.wait_for_subscribers(ns.wait_subscribers, ns.min_subscribers):
             print(f'rfpt-replay: not every topic has {ns.min_subscribers} subscriber(s) after '
                   f'{ns.wait_subscribers} s; playing anyway',

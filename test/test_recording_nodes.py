@@ -193,6 +193,7 @@ def run(self):
             or (self.clock_pub is not None and self.clock_pub.get_subscription_count() < 2)):
         time.sleep(0.005)
     print('gated sim: subscribers matched', flush=True)
+    time.sleep(1.0)  # let the discovery of the sim's other endpoints settle before the loop starts
     _run(self)
 sim_node.SimNode.run = run
 sys.exit(sim_node.main(sys.argv))
@@ -275,7 +276,7 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def replayed(live):
-    """Replay the live bag (loop topics) into two recorders: one SIGKILLed half-way, one SIGINTed."""
+    """Replay the live bag (loop topics) into recorders: SIGKILLed half-way, SIGTERMed, over RLIMIT_FSIZE."""
     tmp = live['tmp']
     procs = Procs(tmp)
     killed, complete, efbig = tmp / 'killed.mcap', tmp / 'replayed.mcap', tmp / 'efbig.mcap'
@@ -313,7 +314,7 @@ def replayed(live):
         procs.procs['rec_killed'].wait()
         assert replay.wait(timeout=60) == 0, procs.log('replay')
         time.sleep(0.5)
-        assert procs.stop('rec_complete', signal.SIGINT) == 0, procs.log('rec_complete')
+        assert procs.stop('rec_complete', signal.SIGTERM) == 0, procs.log('rec_complete')  # SIGTERM: clean too
         efbig_rc = procs.stop('rec_efbig', signal.SIGINT)
         return {'killed': killed, 'complete': complete, 'kill_ns': kill_ns, 'efbig': efbig, 'efbig_rc': efbig_rc,
                 'efbig_log': procs.log('rec_efbig'), 'replay_log': procs.log('replay'),
@@ -458,9 +459,12 @@ def test_identify_sane_fits_and_reproduces_the_controllers_rls(live):
 
 # --------------------------------------------------------------------------------------- replay
 def test_replay_publishes_the_messages_it_read(live, replayed):
+    from rfpt_record.mcap_io import read_metadata
+
     original, _ = _messages_by_topic(live['bag'], LOOP_TOPICS)
     again, reader = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
-    assert reader.complete
+    assert reader.complete  # this recorder was stopped with SIGTERM
+    assert 'recorder_summary' in read_metadata(replayed['complete'])
     for topic in LOOP_TOPICS:
         assert [m.data for m in again[topic]] == [m.data for m in original[topic]], topic
     # original timing: the replayed span is the recorded one (within scheduling noise)
@@ -480,7 +484,8 @@ def test_replay_fast_with_clock(live):
                           cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     deadline = time.monotonic() + 5
-    while collector.count('/rfpt/internals') < STEPS and time.monotonic() < deadline:
+    while (collector.count('/rfpt/internals') < STEPS or collector.count('/clock') < STEPS) \
+            and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.2)
     got = collector.take('/rfpt/internals')
