@@ -188,7 +188,8 @@ class SerialLink:
             'tlm_gaps': 0, 'tlm_rejected': 0, 'resync_bytes': 0, 'write_timeouts': 0,
             'write_errors': 0, 'bytes_out': 0, 'arms_sent': 0, 'disarms_sent': 0, 'cmds_sent': 0,
             'cmd_lag_late': 0, 'stale_events': 0, 'callback_errors': 0,
-            'internal_errors': 0}
+            'internal_errors': 0, 'reader_stalls': 0, 'reader_max_gap_us': 0,
+            'max_frames_per_read': 0}
         self.lag_hist: Dict[int, int] = {}
         self.mcu: Dict[str, int] = {'state': -1, 'fault_bits': 0, 'crc_errors': 0,
                                     'frame_errors': 0, 'seq_rejects': 0, 'rx_ok': 0,
@@ -464,12 +465,25 @@ class SerialLink:
         healthy = False
         stale_ns = int(self.v['telemetry_stale_s'] * 1e9)
         lost_ns = int(self.v['telemetry_lost_s'] * 1e9)
+        c = self.counters
+        prev = time.monotonic_ns()
         while not self._stop.is_set():
             data = self._read(ser)
             now = time.monotonic_ns()
             if data:
-                for frame in self._feed(data):
+                if now - prev > self.READ_TIMEOUT_S * 2e9:
+                    # data was waiting although the read should have returned: the reader thread
+                    # did not run (host load, GIL) — the cause of late commands, made visible
+                    c['reader_stalls'] += 1
+                gap_us = (now - prev) // 1000
+                if gap_us > c['reader_max_gap_us']:
+                    c['reader_max_gap_us'] = gap_us
+                frames = self._feed(data)
+                if len(frames) > c['max_frames_per_read']:
+                    c['max_frames_per_read'] = len(frames)
+                for frame in frames:
                     self._handle(frame, now)
+            prev = time.monotonic_ns()
             silent = now - self.last_tlm_ns
             if silent > stale_ns:
                 if not self.stale:
