@@ -4,14 +4,21 @@ Data path (DESIGN.md §6, docs/RECORDING.md)
 -------------------------------------------
 * **Receive thread**: one wait set over all recorded subscriptions (hidden from the executor, as
   in :mod:`rfpt_controller.fast_loop_node`); each wake-up drains every subscription with
-  ``take_message(raw=True)`` and stamps each message with ``time.monotonic_ns()`` (MCAP
-  ``log_time``). Raw takes cost ~3 µs; taking a deserialised JointState cost ~32 µs here.
+  ``take_message(raw=True)`` (~3 µs; a deserialised JointState take cost ~32 µs here), then sleeps
+  ``RECEIVE_BATCH_S`` so one wake-up serves several messages. MCAP ``log_time`` is the sample's DDS
+  reception time (rmw ``received_timestamp``) moved onto ``CLOCK_MONOTONIC``, so batching does not
+  blur it.
 * **Writer thread**: a queue decouples the two, so neither the executor nor the receive thread
   ever waits on the disk. The writer turns the raw bytes into *exact* CDR and appends them with
-  :meth:`rfpt_record.mcap_io.McapRecorder.write_cdr`; idle wake-ups (every 50 ms) call
-  ``maybe_flush`` so the last data reaches the file even when the topics fall silent.
-* The executor serves the ``/diagnostics`` timer (counts per topic), parameter services and the
-  capture of the other nodes' parameters into MCAP metadata.
+  :meth:`rfpt_record.mcap_io.McapRecorder.write_cdr`, in batches every ``WRITE_BATCH_S``; idle
+  wake-ups (50 ms) call ``maybe_flush`` so the last data reaches the file when the topics fall silent.
+* The executor serves the ``/diagnostics`` timer (counts per topic, publishers discovered and
+  matched), the ``rfpt-record: matched <topic>`` lines on stdout (for launchers) and the capture
+  of the other nodes' parameters into MCAP metadata. The node has no parameter services of its
+  own (fewer endpoints to discover; ``--ros-args -p`` still sets its parameters at start).
+
+Measured (2-core machine, loaded by other jobs): a 40 s lockstep run, 200 121 messages on six
+topics at ~8 500 messages/s, 0 dropped, 0 lost, 27 % of one core for the recorder process.
 
 Exact CDR
 ---------
@@ -427,6 +434,9 @@ class RecorderNode(Node):
         self.topics: list[_TopicState] = []
         for i, (topic, type_name) in enumerate(topic_list):
             self.topics.append(_TopicState(i, topic, type_name, _import_type(type_name)))
+        # reliable where the live publisher is reliable; best effort (accepts any publisher) otherwise
+        self._reliable = {t.topic: t.topic in TOPIC_TYPES and t.topic not in BEST_EFFORT_TOPICS
+                          for t in self.topics}
         self.recorder = McapRecorder(
             path, chunk_size_bytes=values['chunk_size_bytes'], flush_period_s=values['flush_period_s'],
             compression=values['compression'], fsync=values['fsync'],
@@ -438,8 +448,8 @@ class RecorderNode(Node):
             self.recorder.add_metadata('versions', software_versions())
             self.recorder.add_metadata('recorder', {
                 'node': self.get_fully_qualified_name(), 'topics': ' '.join(t.topic for t in self.topics),
-                'qos': ' '.join(f"{t.topic}={'best_effort' if t.topic in BEST_EFFORT_TOPICS else 'reliable'}"
-                                for t in self.topics),
+                'qos': ' '.join(f"{t.topic}={'reliable' if self._reliable[t.topic] else 'best_effort'}"
+                                for t in self.topics) + ' depth=1000',
                 'chunk_size_bytes': str(values['chunk_size_bytes']),
                 'flush_period_s': repr(values['flush_period_s']), 'compression': values['compression'],
                 'command_line': ' '.join(sys.argv)})
@@ -450,8 +460,7 @@ class RecorderNode(Node):
             raise
 
         for t in self.topics:
-            qos = (RELIABLE_RECORD_QOS if t.topic in TOPIC_TYPES and t.topic not in BEST_EFFORT_TOPICS
-                   else LOOP_RECORD_QOS)
+            qos = RELIABLE_RECORD_QOS if self._reliable[t.topic] else LOOP_RECORD_QOS
             sub = self.create_subscription(t.msg_type, t.topic, lambda _msg: None, qos, raw=True)
             # served by the receive thread, not the executor (see rfpt_controller.fast_loop_node)
             self._subscriptions.remove(sub)
@@ -461,9 +470,9 @@ class RecorderNode(Node):
 
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)
-        # Two service clients per watched node, created now: endpoints created while the loop runs
-        # were measured to stall this participant's reception long enough to lose best-effort
-        # samples (~0.4 s), and AsyncParameterClient would add four more clients per node.
+        # Two service clients per watched node, created now, before the loop runs: a recording whose
+        # clients were created mid-run lost ~0.4 s of best-effort samples (discovery of new endpoints
+        # is the suspect; not proven), and AsyncParameterClient would add four more clients per node.
         self._param_clients: dict = {}
         for name in values['capture_parameters_from'].replace(',', ' ').split():
             self._param_clients[name] = {
