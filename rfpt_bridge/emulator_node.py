@@ -12,7 +12,10 @@ emulator`` / ``python -m rfpt_bridge.emulator_node``. It prints ``rfpt-emulator:
 ``--seconds``, and prints a JSON summary (``rfpt-emulator: summary {...}``) at exit.
 
 Tick (1 kHz, one thread, absolute deadlines ``t_k = t_0 + k·1 ms`` on the monotonic clock; a
-late tick is run at once and counted, so the plant never loses time):
+late tick is run at once and counted, so the plant keeps wall-clock time — except after a stall
+of the emulator process longer than ``--max-catchup-ms`` (default 20 ms; host load): then the
+emulated world *pauses* and the schedule restarts, because a real board and motor never stall and
+replaying 100+ missed ticks in a burst would trip the firmware watchdog on an artefact):
 
 1. read the bytes the host wrote since the last tick (non-blocking), apply the host→MCU fault
    injection, feed them to the firmware (``feed_rx``);
@@ -82,8 +85,9 @@ TICK_US = 1000
 #: more is dropped (lost telemetry). A Linux USB CDC host buffers about this much in its tty layer
 #: (64 KiB flip buffers), ~1.7 s of telemetry, so a stalled host process loses nothing sooner.
 TX_BACKLOG_MAX = 65536
-#: A tick more than this many periods behind the schedule resets the schedule (process stopped).
-RESYNC_TICKS = 1000
+#: Default of ``max_catchup_ms``: a stall of the emulator process longer than this pauses the
+#: emulated world (MCU clock and plant) instead of replaying the missed ticks in a burst.
+MAX_CATCHUP_MS = 20.0
 PREFIX = 'rfpt-emulator:'
 
 
@@ -407,6 +411,9 @@ class BoardEmulator:
     rt_priority : int, optional
         If > 0, run the tick thread with ``SCHED_FIFO`` at this priority (1-99; needs
         CAP_SYS_NICE) so a loaded host delays the emulated MCU less; 0 (default): normal thread.
+    max_catchup_ms : float, optional
+        A tick later than this pauses the emulated world (module docstring); smaller delays are
+        caught up by running the missed ticks at once. 0: always catch up (strict wall clock).
     log : callable, optional
         ``log(str)`` for status lines; default print to stdout.
 
@@ -421,7 +428,8 @@ class BoardEmulator:
     def __init__(self, plant_params: Optional[Mapping[str, object]] = None, *,
                  link_path: Optional[str] = None, port_file: Optional[str] = None,
                  faults: Optional[FaultConfig] = None, fw_lib=None, t_us_start: int = 0,
-                 rt_priority: int = 0, log=None) -> None:
+                 rt_priority: int = 0, max_catchup_ms: float = MAX_CATCHUP_MS,
+                 log=None) -> None:
         params = PLANT_PARAMS.validate(dict(plant_params or {}))
         if abs(params['dt_s'] - TICK_US * 1e-6) > 1e-12:
             raise ParamError('dt_s', f"the emulated board ticks every {TICK_US} us; got {params['dt_s']}")
@@ -434,6 +442,9 @@ class BoardEmulator:
         if not 0 <= int(rt_priority) <= 99:
             raise ValueError(f'rt_priority must be in [0, 99], got {rt_priority!r}')
         self.rt_priority = int(rt_priority)
+        if not (math.isfinite(max_catchup_ms) and max_catchup_ms >= 0.0):
+            raise ValueError(f'max_catchup_ms must be finite and >= 0, got {max_catchup_ms!r}')
+        self._max_catchup_ns = int(max_catchup_ms * 1e6)
         self._log = log or (lambda s: print(f'{PREFIX} {s}', flush=True))
         rng = random.Random(self.faults.seed)
         f = self.faults
@@ -452,7 +463,7 @@ class BoardEmulator:
         self.counters: Dict[str, int] = {
             'ticks': 0, 'fw_ticks': 0, 'deadline_misses': 0, 'resyncs': 0, 'rx_bytes': 0,
             'tx_bytes': 0, 'tx_backlog_dropped_bytes': 0, 'freezes': 0, 'vanishes': 0,
-            'reboots': 0, 'host_connects': 0, 'host_disconnects': 0, 'max_late_us': 0}
+            'reboots': 0, 'host_connects': 0, 'host_disconnects': 0, 'max_late_us': 0, 'paused_ms': 0}
         self._host = False
         self.pwm_trace: Optional[List[Tuple[int, int]]] = None
 
@@ -605,8 +616,13 @@ class BoardEmulator:
                 c['deadline_misses'] += 1
                 if late > c['max_late_us'] * 1000:
                     c['max_late_us'] = late // 1000
-                if late > RESYNC_TICKS * TICK_NS:
+                if self._max_catchup_ns and late > self._max_catchup_ns:
+                    # the host stalled this process: a real board and motor never stall, so the
+                    # emulated world pauses (schedule restarts now, MCU clock and plant continue
+                    # from where they were) rather than racing through the missed ticks with no
+                    # chance for the host to answer them
                     c['resyncs'] += 1
+                    c['paused_ms'] += late // 1_000_000
                     base, kbase = now, k
             t_s = (now - t0) * 1e-9
             # scheduled and signalled events
@@ -837,6 +853,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
                     help='plant parameter override (rfpt_sim.params), repeatable')
     ap.add_argument('--t-us-start', type=int, default=0, help='emulated micros() at the first tick')
     ap.add_argument('--fw-lib', help='librfpt_fw.so (default: build/firmware-host/ or $RFPT_FW_LIB)')
+    ap.add_argument('--max-catchup-ms', type=float, default=MAX_CATCHUP_MS, metavar='MS',
+                    help='a stall of this process longer than MS pauses the emulated world instead '
+                         'of replaying the missed ticks at once (0: always replay)')
     ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
                     help='run the 1 kHz thread SCHED_FIFO at priority N (needs CAP_SYS_NICE; 0: off)')
     g = ap.add_argument_group('fault injection')
@@ -872,7 +891,7 @@ def main(args=None) -> int:
                              seed=ns.seed)
         emu = BoardEmulator(overrides, link_path=ns.link, port_file=ns.port_file, faults=faults,
                             fw_lib=ns.fw_lib, t_us_start=ns.t_us_start,
-                            rt_priority=ns.rt_priority)
+                            rt_priority=ns.rt_priority, max_catchup_ms=ns.max_catchup_ms)
     except (ParamError, ValueError) as exc:
         print(f'{PREFIX} error: {exc}', file=sys.stderr, flush=True)
         return 2
