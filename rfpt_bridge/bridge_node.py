@@ -206,7 +206,6 @@ class SerialLink:
         self._stamp_prev_ns: Optional[int] = None
         self._prev_arrival_ns = 0
         self._new_session_tlm = True
-        self.tlm_seq_stamp_first: Optional[int] = None
 
     def on_event(self, text: str, level: str) -> None:
         """Report a link event to the owner; a failing handler never stops the reader."""
@@ -417,8 +416,10 @@ class SerialLink:
                 if self.counters['open_failures'] in (1, 10) or self.counters['open_failures'] % 100 == 0:
                     self.on_event(f"cannot open {self.v['port']}: {exc} (retrying with backoff)", 'warn')
             else:
+                self._io_error = None  # a write error of the previous connection is history
+                self.session_tlms = 0
                 try:
-                    healthy = self._serve()
+                    self._serve()
                 except LinkDown as exc:
                     self.on_event(f'link down: {exc}', 'warn')
                 except (serial.SerialException, OSError) as exc:
@@ -434,6 +435,8 @@ class SerialLink:
                     if was_up:
                         with self._state_cv:
                             self._state_cv.notify_all()
+                # a connection that carried telemetry resets the backoff, however it ended
+                healthy = self.session_tlms > 0
             if self._stop.is_set():
                 break
             backoff = self.v['reconnect_backoff_min_s'] if healthy else min(
@@ -448,8 +451,8 @@ class SerialLink:
         n = ser.in_waiting
         return ser.read(n if n > 0 else 1)
 
-    def _serve(self) -> bool:
-        """Handshake, then read until stop or failure. Returns True once telemetry flowed."""
+    def _serve(self) -> None:
+        """Handshake, then read until stop; raises :class:`LinkDown` or a serial error on failure."""
         ser = self._ser
         try:
             ser.reset_input_buffer()  # stale bytes of an earlier connection
@@ -462,7 +465,6 @@ class SerialLink:
         self.counters['connects'] += 1
         self.connected_since_ns = time.monotonic_ns()
         self.last_tlm_ns = self.connected_since_ns
-        healthy = False
         stale_ns = int(self.v['telemetry_stale_s'] * 1e9)
         lost_ns = int(self.v['telemetry_lost_s'] * 1e9)
         c = self.counters
@@ -496,10 +498,8 @@ class SerialLink:
                     raise LinkDown(f'no telemetry for {silent / 1e6:.0f} ms; reopening the port')
             elif self.stale and self.session_tlms:
                 self.stale = False
-                healthy = True
             stale_ns = int(self.v['telemetry_stale_s'] * 1e9)
             lost_ns = int(self.v['telemetry_lost_s'] * 1e9)
-        return healthy
 
     def _feed(self, data: bytes) -> List[P.Frame]:
         """Decode received bytes; right after opening, skip to the first 0x00 first.
