@@ -386,6 +386,10 @@ class RecorderNode(Node):
         always added.
     overwrite : bool, optional
         Replace an existing file (default the ``overwrite`` parameter, False).
+    announce_matches : bool
+        Print ``rfpt-record: matched <topic> (n publishers)`` on stdout when a topic's first
+        publisher matches (``rfpt-record`` does; in-process users get a log line and can call
+        :meth:`wait_for_publishers`).
     node_name : str
         Node name (default ``'recorder'``).
     **kwargs
@@ -409,7 +413,7 @@ class RecorderNode(Node):
 
     def __init__(self, output_path=None, topics: Iterable[str] | None = None,
                  metadata: Mapping[str, Any] | None = None, *, overwrite: bool | None = None,
-                 node_name: str = 'recorder', **kwargs):
+                 announce_matches: bool = False, node_name: str = 'recorder', **kwargs):
         # No parameter services by default: every endpoint of this participant adds discovery work,
         # and discovery traffic coincided with the rare loss of best-effort samples under load.
         kwargs.setdefault('start_parameter_services', False)
@@ -482,6 +486,7 @@ class RecorderNode(Node):
         self.param_timer = (self.create_timer(0.25, self.capture_parameters_callback)
                             if self._param_clients else None)
 
+        self._announce = bool(announce_matches)
         self._announced: set = set()
         self.match_timer = self.create_timer(0.05, self.match_callback)
         self._writer = threading.Thread(target=self._write_loop, name='recorder-writer', daemon=True)
@@ -706,7 +711,11 @@ class RecorderNode(Node):
         for topic, n in self.matched_publishers().items():
             if n > 0 and topic not in self._announced:
                 self._announced.add(topic)
-                _say(f'rfpt-record: matched {topic} ({n} publisher{"s" if n > 1 else ""})')
+                text = f'matched {topic} ({n} publisher{"s" if n > 1 else ""})'
+                if self._announce:
+                    _say(f'rfpt-record: {text}')
+                else:
+                    self.get_logger().info(text)
         if len(self._announced) == len(self.topics):
             self.match_timer.cancel()
 
@@ -872,7 +881,7 @@ def main(args=None) -> int:
             from rclpy.parameter import Parameter
             overrides.append(Parameter('duration_s', value=float(ns.duration)))
         node = RecorderNode(ns.output, [f'{t}:{ty}' for t, ty in topics] if topics else None, meta,
-                            overwrite=ns.overwrite, parameter_overrides=overrides)
+                            overwrite=ns.overwrite, announce_matches=True, parameter_overrides=overrides)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='recorder-executor', daemon=True)

@@ -14,6 +14,7 @@ subscriptions matched with the controller's publishers, and starts the sim throu
 holds step 0 until the controller and the recorder are matched with the sim's publishers. A run
 that still misses its first samples is repeated (at most 3 attempts; anything missing later fails).
 """
+import functools
 import json
 import math
 import os
@@ -30,7 +31,35 @@ import numpy as np
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN_ID = 100 + os.getpid() % 100
+
+
+@functools.lru_cache(maxsize=None)
+def domain_id() -> int:
+    """A ROS domain in 100-199 where no other participant shows up within 0.6 s.
+
+    Other test runs on this host pick domains the same way (100 + pid % 100); a foreign sim in our
+    domain once put its joint states into our replay check, and participants joining mid-run
+    coincided with best-effort losses at the recorder. So probe before using one.
+    """
+    import rclpy
+
+    base = os.getpid()
+    for i in range(8):
+        domain = 100 + (base + 37 * i) % 100
+        ctx = rclpy.context.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        try:
+            node = rclpy.create_node('domain_probe', context=ctx)
+            time.sleep(0.6)
+            others = [n for n, _ in node.get_node_names_and_namespaces() if n != 'domain_probe']
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+        if not others:
+            return domain
+    return 100 + base % 100
+
+
 SIM_SECONDS = 4.0
 STEPS = int(round(SIM_SECONDS / 1e-3))
 LOOP_TOPICS = ['/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals', '/clock']
@@ -43,7 +72,7 @@ pytestmark = pytest.mark.timeout(240)
 
 def child_env():
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+    env['ROS_DOMAIN_ID'] = str(domain_id())
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
     return env
@@ -116,7 +145,7 @@ class Collector:
 
         self._rclpy = rclpy
         self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        rclpy.init(context=self.ctx, domain_id=domain_id())
         self.node = rclpy.create_node('test_collector', context=self.ctx)
         self.subs = {}
         for topic in topics:
@@ -263,12 +292,18 @@ def live(tmp_path_factory):
                 yield res
                 return
             for topic, gone in missing.items():
-                # only the first samples, published before this subscriber matched, may be missing
-                assert np.array_equal(gone, expected[:gone.size]), (
-                    f"{topic}: missing {gone.size} stamps from {gone[0]} (not a prefix); recorder counts "
-                    f"{res['summary']['counts']}, sim {res['sim']}")
-            notes.append(f"attempt {attempt}: first {', '.join(f'{g.size} of {t}' for t, g in missing.items())} "
-                         'published before the recorder matched (startup race)')
+                # Allowed, and then the run is repeated: (a) the first samples, published before this
+                # subscriber matched; (b) samples DDS never delivered (best effort under CPU starvation
+                # from other jobs on this 2-core host), which the recorder must have counted as lost.
+                # Anything else is a recording bug.
+                prefix = int(np.argmin(gone == expected[:gone.size])) if not np.array_equal(
+                    gone, expected[:gone.size]) else gone.size
+                later = gone.size - prefix
+                lost = res['summary']['counts'][topic]['lost']
+                assert later <= lost, (f'{topic}: {later} stamps missing mid-run but only {lost} counted lost; '
+                                       f"recorder counts {res['summary']['counts']}, sim {res['sim']}")
+                notes.append(f'attempt {attempt}: {topic} missing {prefix} at the start (startup race) and '
+                             f'{later} mid-run (DDS loss, counted: lost={lost})')
         pytest.fail('; '.join(notes))
     finally:
         collector.close()
@@ -276,18 +311,42 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def replayed(live):
-    """Replay the live bag (loop topics) into recorders: SIGKILLed half-way, SIGTERMed, over RLIMIT_FSIZE."""
+    """Replay the live bag (loop topics) into recorders: SIGKILLed half-way, SIGTERMed, over RLIMIT_FSIZE.
+
+    Repeated (at most 3 attempts) when the SIGTERMed recorder reports samples DDS never delivered
+    (``lost``; best effort under CPU starvation from other jobs): the comparison needs all of them.
+    """
+    notes = []
+    for attempt in range(3):
+        res = _replay_attempt(live, attempt)
+        lost = {t: c['lost'] for t, c in res['complete_summary']['counts'].items() if c['lost']}
+        if res['killed_lost']:
+            lost['killed recorder (all topics)'] = res['killed_lost']
+        if not lost:
+            res['notes'] = notes
+            if notes:
+                print('replay: ' + '; '.join(notes))
+            return res
+        notes.append(f'attempt {attempt}: DDS lost {lost}')
+    pytest.fail('; '.join(notes))
+
+
+def _replay_attempt(live, attempt):
     tmp = live['tmp']
     procs = Procs(tmp)
-    killed, complete, efbig = tmp / 'killed.mcap', tmp / 'replayed.mcap', tmp / 'efbig.mcap'
+    killed, complete, efbig = (tmp / f'killed{attempt}.mcap', tmp / f'replayed{attempt}.mcap',
+                               tmp / f'efbig{attempt}.mcap')
+    complete_json = tmp / f'replayed{attempt}.json'
     topics = ['--topics', *LOOP_TOPICS]
 
     def limit_file_size():
         resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
 
     try:
-        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_node', '-o', str(killed), *topics])
-        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_node', '-o', str(complete), *topics])
+        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_node', '-o', str(killed), *topics, '--ros-args',
+                                   '-p', 'diagnostics_period_s:=0.2'])
+        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_node', '-o', str(complete), '--summary-json',
+                                     str(complete_json), *topics])
         procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_node', '-o', str(efbig), *topics],
                     preexec_fn=limit_file_size)
         for name in ('rec_killed', 'rec_complete', 'rec_efbig'):
@@ -302,9 +361,8 @@ def replayed(live):
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and replay.poll() is None:
             diags += collector.take('/diagnostics')
-            got = [int(st['/joint_states received']) for st in recorder_statuses(diags)
-                   if st.get('path') == str(killed)]
-            if got and got[-1] >= STEPS // 2:
+            mine = [st for st in recorder_statuses(diags) if st.get('path') == str(killed)]
+            if mine and int(mine[-1]['/joint_states received']) >= STEPS // 2:
                 break
             time.sleep(0.02)
         else:
@@ -312,13 +370,15 @@ def replayed(live):
         kill_ns = time.monotonic_ns()
         procs.procs['rec_killed'].kill()
         procs.procs['rec_killed'].wait()
+        killed_lost = sum(int(v) for k, v in mine[-1].items() if k.endswith(' lost'))
         assert replay.wait(timeout=60) == 0, procs.log('replay')
         time.sleep(0.5)
         assert procs.stop('rec_complete', signal.SIGTERM) == 0, procs.log('rec_complete')  # SIGTERM: clean too
         efbig_rc = procs.stop('rec_efbig', signal.SIGINT)
         return {'killed': killed, 'complete': complete, 'kill_ns': kill_ns, 'efbig': efbig, 'efbig_rc': efbig_rc,
                 'efbig_log': procs.log('rec_efbig'), 'replay_log': procs.log('replay'),
-                'complete_log': procs.log('rec_complete')}
+                'complete_log': procs.log('rec_complete'), 'complete_summary': json.loads(complete_json.read_text()),
+                'killed_lost': killed_lost}
     finally:
         procs.cleanup()
 
@@ -622,3 +682,51 @@ def test_report_and_identify_reject_a_bag_without_loop_data(tmp_path):
             proc = subprocess.run([sys.executable, '-m', module, str(path)], cwd=REPO, capture_output=True,
                                   text=True, timeout=60)
             assert proc.returncode == 1 and 'error' in proc.stderr, (module, proc.stderr)
+
+
+def test_recorder_node_in_process_api(tmp_path):
+    """The in-process API rfpt-run uses: constructor, wait_for_publishers, close() -> summary."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from rfpt_controller.controller_node import LOOP_QOS
+    from rfpt_record import cdr
+    from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
+    from rfpt_record.recorder_node import RecorderNode
+    from sensor_msgs.msg import JointState
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    executor = rec = talker = None
+    path = tmp_path / 'inproc.mcap'
+    try:
+        rec = RecorderNode(path, ['/joint_states'], {'controller': {'steps': 3}, 'seconds': 0.1}, context=ctx,
+                           parameter_overrides=[rclpy.parameter.Parameter('capture_parameters_from', value='')])
+        talker = rclpy.create_node('talker', context=ctx)
+        pub = talker.create_publisher(JointState, '/joint_states', LOOP_QOS)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(rec)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        assert rec.wait_for_publishers(['/joint_states'], timeout_s=10.0), rec.matched_publishers()
+        for k in range(100):
+            pub.publish(cdr.encode_joint_state_fields(0, k * 1_000_000, '', ['motor'], [0.01 * k], [], [7.0]))
+            time.sleep(0.001)
+        deadline = time.monotonic() + 5
+        while rec.counts()['/joint_states']['received'] < 100 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        summary = rec.close()
+        assert summary['counts']['/joint_states']['written'] == 100 and summary['failed'] == ''
+        assert rec.close() is summary  # idempotent
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        for node in (rec, talker):
+            if node is not None:
+                node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    cols = read_joint_state_columns(path, '/joint_states')
+    assert list(cols['stamp_ns']) == [k * 1_000_000 for k in range(100)]
+    assert np.allclose(cols['position'][:, 0], 0.01 * np.arange(100)) and np.all(cols['effort'][:, 0] == 7.0)
+    meta = read_metadata(path)
+    assert meta['run_parameters'] == {'controller.steps': '3', 'seconds': '0.1'}
+    assert meta['recorder_summary']['/joint_states written'] == '100'
