@@ -327,11 +327,14 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
     ax2.set_ylabel('tracking error e [mrad]')
     ax2.set_title(f"Tracking error: e_max = {res['e_max'] * 1e3:.2f} mrad, "
                   f"$\\mu_e$ = {res['mu_e'] * 1e3:.2f} mrad, $\\sigma_e$ = {res['sigma_e'] * 1e3:.2f} mrad")
-    if np.isfinite(e).any():
-        lim = float(np.nanpercentile(np.abs(e[t_e >= min(w0, 2.0)]), 99.9)) * 1e3 * 1.6 if (
-            t_e >= min(w0, 2.0)).any() else None
-        if lim and lim > 0:
+    # y range from the scoring window (the error the indices measure); the start-up transient is clipped
+    in_window = (t_e >= w0) & (t_e < w1) & np.isfinite(e)
+    if in_window.any():
+        lim = float(np.max(np.abs(e[in_window]))) * 1e3 * 1.8
+        if lim > 0 and np.nanmax(np.abs(e)) * 1e3 > lim:
             ax2.set_ylim(-lim, lim)
+            ax2.annotate('y range: 1.8 x e_max of the window (start-up transient clipped)', (0.01, 0.02),
+                         xycoords='axes fraction', fontsize=7, color='0.3')
     _phase_lines(ax2, run)
     ax2.legend(loc='lower right')
     fig.suptitle(_title(run) + ' — position (left), tracking error (right)')
@@ -377,8 +380,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
             deformed[has] = d_all[np.nonzero(has)[0], iters_i[has] - 1]
         phases = [('multi-step phase', iters_i > 1), ('single-step phase (s = 1)', iters_i == 1)]
         phases = [(name, sel) for name, sel in phases if sel.any()] or [('no deformation yet', iters_i == 0)]
-        fig, axes = plt.subplots(1, len(phases), figsize=(6 * len(phases), 4.2), constrained_layout=True,
-                                 squeeze=False)
+        fig, axes = plt.subplots(1, len(phases), figsize=(12 if len(phases) > 1 else 9, 4.2),
+                                 constrained_layout=True, squeeze=False)
         for ax, (name, sel) in zip(axes[0], phases):
             idx = np.nonzero(sel)[0]
             # the last 4 s of the phase: one slow and one fast part of the 10 s trajectory period
