@@ -578,11 +578,12 @@ class SerialLink:
             # reconnect: MCU clock if it agrees with the host clock, else the host gap (reboot)
             d_mcu_ns = ((t_us - prev) % _U32) * 1000
             d_host_ns = arrival_ns - self._prev_arrival_ns
+            tick_ns = 1000 * ((self.hello_ack.tick_period_us if self.hello_ack else 0) or 1000)
             if abs(d_mcu_ns - d_host_ns) < 1_000_000_000:
                 step = d_mcu_ns
-            else:
-                step = max(1000, (d_host_ns // 1000)) * 1000
-            stamp = self._stamp_prev_ns + max(step, 1000)
+            else:  # host gap, on the tick grid so stamps stay whole ticks
+                step = (d_host_ns + tick_ns // 2) // tick_ns * tick_ns
+            stamp = self._stamp_prev_ns + max(step, tick_ns)
         else:
             d = (t_us - prev) % _U32
             if d >= _U32 // 2:  # the tracker rejects old frames; never step backwards anyway

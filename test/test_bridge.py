@@ -313,16 +313,19 @@ class TestCleanLink:
             assert int(d['tlm_frames']) >= span_ms, d
             # CRC and frame errors have no excuse, whatever the load
             for key in ('host_crc_errors', 'host_frame_errors', 'mcu_crc_errors_since_connect',
-                        'mcu_frame_errors_since_connect', 'reconnects', 'cmd_nonfinite'):
+                        'mcu_frame_errors_since_connect', 'serial_errors', 'handshake_failures',
+                        'cmd_nonfinite'):
                 assert int(d[key]) == 0, (key, d)
+            # a reopen only after > telemetry_lost_s (2 s) of silence: a stalled host
+            assert int(d['reconnects']) == int(d['telemetry_lost']), d
             gaps = int(d['tlm_gaps']) - gaps_before
-            if gaps == 0 and all(s[2] == 60.0 for s in got):
+            if gaps == 0 and int(d['reconnects']) == 0 and all(s[2] == 60.0 for s in got):
                 break  # every frame arrived and the steady command was applied throughout
             # the only other outcomes: this host stalled a process for > 100 ms, so the watchdog
             # cut in, or for > 0.4 s, so the emulated USB buffer (16 KiB) overflowed (gaps)
             assert {s[2] for s in got} <= {60.0, 0.0}, d
-            assert gaps or 'WATCHDOG' in d['mcu_faults'], d
-            outcomes.append(f"gaps {gaps}, faults {d['mcu_faults']}")
+            assert gaps or int(d['reconnects']) or 'WATCHDOG' in d['mcu_faults'], d
+            outcomes.append(f"gaps {gaps}, faults {d['mcu_faults']}, reopened {d['reconnects']}")
         else:
             pytest.fail(f'host too loaded: no stall-free second in 4 attempts: {outcomes}')
         # position from counts around q(0) = 4π
