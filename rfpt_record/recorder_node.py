@@ -34,9 +34,11 @@ deserialised by rclpy and encoded by the ``mcap_ros2`` fallback. The canonical b
 Counts
 ------
 Per topic: ``received`` (taken from DDS), ``written`` (in the file), ``dropped`` (received but not
-written: queue over ``max_queue_messages``, unencodable, or after a write failure) and ``lost``
+written: queue over ``max_queue_messages``, unencodable, or after a write failure), ``lost``
 (gaps in the publisher's DDS sequence numbers, i.e. samples DDS never delivered; counted only
-while exactly one publisher is matched on the topic, since sequence numbers are per publisher).
+while exactly one publisher is matched on the topic, since sequence numbers are per publisher) and
+``reordered`` (skipped samples that came later after all: reliable retransmissions, written in
+arrival order, so that topic's file order is not its stamp order).
 They go on ``/diagnostics`` each ``diagnostics_period_s``, into the file as the
 ``recorder_summary`` metadata record at close, and to stdout at exit.
 
@@ -120,6 +122,8 @@ RECORDER_PARAMS = ParamTable('Recorder node (rfpt_record.recorder_node)', [
     P('duration_s', float, 0.0, 's', 'Stop after this long (0: until SIGINT/SIGTERM)', min=0.0, max=1e7),
 ])
 
+#: Skipped sequence numbers remembered per topic, so late (retransmitted) samples are not counted lost.
+MAX_TRACKED_GAPS = 100_000
 #: The receive thread sleeps this long after draining the subscriptions (batches the takes).
 RECEIVE_BATCH_S = 0.002
 #: The writer thread sleeps this long between batches of queued messages.
@@ -338,7 +342,7 @@ def software_versions() -> dict:
 class _TopicState:
     __slots__ = ('index', 'topic', 'type_name', 'msg_type', 'sub', 'handle', 'convert', 'generic',
                  'received', 'written', 'dropped', 'bad', 'lost', 'last_seq', 'first_seq', 'single_publisher',
-                 'stamped', 'max_take_delay_ns')
+                 'stamped', 'max_take_delay_ns', 'missing', 'reordered')
 
     def __init__(self, index: int, topic: str, type_name: str, msg_type):
         self.index, self.topic, self.type_name, self.msg_type = index, topic, type_name, msg_type
@@ -346,6 +350,8 @@ class _TopicState:
         self.received = self.written = self.dropped = self.bad = self.lost = 0
         self.last_seq = self.first_seq = None
         self.max_take_delay_ns = 0
+        self.missing: set = set()   # sequence numbers skipped so far (reliable ones may still come)
+        self.reordered = 0          # samples that arrived after a later one (retransmitted)
         self.single_publisher = False
         self.generic = False
         if type_name == cdr.JOINT_STATE:
@@ -359,11 +365,18 @@ class _TopicState:
             self.generic = True
         self.stamped = type_name in (cdr.JOINT_STATE, cdr.DIAGNOSTIC_ARRAY)
 
+    def note_gap(self, first: int, end: int) -> None:
+        """Sequence numbers ``first .. end-1`` were skipped: lost unless they arrive late."""
+        self.lost += end - first
+        if len(self.missing) + end - first <= MAX_TRACKED_GAPS:
+            self.missing.update(range(first, end))
+
     def counts(self) -> dict:
         # first_seq > 1: the publisher had sent samples before this subscription matched (or
         # before the recorder started)
         return {'received': self.received, 'written': self.written, 'dropped': self.dropped,
-                'lost': self.lost, 'bad': self.bad, 'first_seq': -1 if self.first_seq is None else self.first_seq,
+                'lost': self.lost, 'bad': self.bad, 'reordered': self.reordered,
+                'first_seq': -1 if self.first_seq is None else self.first_seq,
                 'max_take_delay_ms': round(self.max_take_delay_ns * 1e-6, 3)}
 
 
@@ -543,9 +556,15 @@ class RecorderNode(Node):
                             last = t.last_seq
                             if last is None:
                                 t.first_seq = seq
-                            elif seq > last + 1 and self._single_publisher(t):
-                                t.lost += seq - last - 1
-                            t.last_seq = seq
+                                t.last_seq = seq
+                            elif seq > last:
+                                if seq > last + 1 and self._single_publisher(t):
+                                    t.note_gap(last + 1, seq)
+                                t.last_seq = seq
+                            elif seq in t.missing:  # a reliable retransmission after a loss in transport
+                                t.missing.discard(seq)
+                                t.lost -= 1
+                                t.reordered += 1
                         if self.failure is not None or qsize() >= limit:
                             t.dropped += 1
                             continue

@@ -286,7 +286,8 @@ def live(tmp_path_factory):
                 gone = np.setdiff1d(expected, stamps)
                 if gone.size:
                     missing[topic] = gone
-            if not missing:
+            lost = {t: c['lost'] for t, c in res['summary']['counts'].items() if c['lost']}
+            if not missing and not lost:
                 res.update(attempts=attempt + 1, notes=notes, tmp=tmp, collector=collector)
                 print(f"live run: attempt {attempt + 1}, sim {res['sim_wall_s']:.2f} s wall; " + '; '.join(notes))
                 yield res
@@ -299,11 +300,13 @@ def live(tmp_path_factory):
                 prefix = int(np.argmin(gone == expected[:gone.size])) if not np.array_equal(
                     gone, expected[:gone.size]) else gone.size
                 later = gone.size - prefix
-                lost = res['summary']['counts'][topic]['lost']
-                assert later <= lost, (f'{topic}: {later} stamps missing mid-run but only {lost} counted lost; '
-                                       f"recorder counts {res['summary']['counts']}, sim {res['sim']}")
+                n_lost = res['summary']['counts'][topic]['lost']
+                assert later <= n_lost, (f'{topic}: {later} stamps missing mid-run but only {n_lost} counted lost; '
+                                         f"recorder counts {res['summary']['counts']}, sim {res['sim']}")
                 notes.append(f'attempt {attempt}: {topic} missing {prefix} at the start (startup race) and '
-                             f'{later} mid-run (DDS loss, counted: lost={lost})')
+                             f'{later} mid-run (DDS loss, counted: lost={n_lost})')
+            if lost and not missing:
+                notes.append(f'attempt {attempt}: DDS lost {lost}')
         pytest.fail('; '.join(notes))
     finally:
         collector.close()
@@ -418,14 +421,17 @@ def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
                 assert 'e_rad' in msg.name and len(msg.name) == len(msg.position)
     for topic in TYPES:
         assert len(stamps[topic]) == counts[topic]['written'], topic
-        assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
+        if not counts[topic]['reordered']:  # retransmitted samples are written in arrival order
+            assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
     expected = [k * 1_000_000 for k in range(STEPS)]
     # joint states (and /clock): every step once; repeats only from the sim's lockstep retries
     for topic in ('/joint_states', '/clock'):
         assert sorted(set(stamps[topic])) == expected, topic
         assert len(stamps[topic]) - STEPS <= live['sim']['retries'], topic
     for topic in ('/rfpt/reference', '/rfpt/internals'):
-        assert stamps[topic] == expected, topic
+        # reliable: each step once; in stamp order unless DDS retransmitted some (counted 'reordered')
+        assert sorted(stamps[topic]) == expected, topic
+        assert counts[topic]['reordered'] or stamps[topic] == expected, topic
     # commands answer joint states: every step's stamp; extra ones are re-answers of retried joint
     # states and the controller's PWM-0 commands when joint states stop for 50 ms (stamped with its
     # own clock: at the end of the run, and mid-run when the loaded machine stalls the loop)
