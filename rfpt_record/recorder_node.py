@@ -7,7 +7,8 @@ Data path (DESIGN.md §6, docs/RECORDING.md)
   ``take_message(raw=True)`` (~3 µs; a deserialised JointState take cost ~32 µs here), then sleeps
   ``RECEIVE_BATCH_S`` so one wake-up serves several messages. MCAP ``log_time`` is the sample's DDS
   reception time (rmw ``received_timestamp``) moved onto ``CLOCK_MONOTONIC``, so batching does not
-  blur it.
+  blur it, and never earlier than the topic's previous ``log_time`` (file order = log_time order
+  per topic even when a reliable reader held samples back for a retransmission).
 * **Writer thread**: a queue decouples the two, so neither the executor nor the receive thread
   ever waits on the disk. The writer turns the raw bytes into *exact* CDR and appends them with
   :meth:`rfpt_record.mcap_io.McapRecorder.write_cdr`, in batches every ``WRITE_BATCH_S``; idle
@@ -342,7 +343,7 @@ def software_versions() -> dict:
 class _TopicState:
     __slots__ = ('index', 'topic', 'type_name', 'msg_type', 'sub', 'handle', 'convert', 'generic',
                  'received', 'written', 'dropped', 'bad', 'lost', 'last_seq', 'first_seq', 'single_publisher',
-                 'stamped', 'max_take_delay_ns', 'missing', 'reordered')
+                 'stamped', 'max_take_delay_ns', 'missing', 'reordered', 'last_log_ns')
 
     def __init__(self, index: int, topic: str, type_name: str, msg_type):
         self.index, self.topic, self.type_name, self.msg_type = index, topic, type_name, msg_type
@@ -352,6 +353,7 @@ class _TopicState:
         self.max_take_delay_ns = 0
         self.missing: set = set()   # sequence numbers skipped so far (reliable ones may still come)
         self.reordered = 0          # samples that arrived after a later one (retransmitted)
+        self.last_log_ns = 0
         self.single_publisher = False
         self.generic = False
         if type_name == cdr.JOINT_STATE:
@@ -551,6 +553,12 @@ class RecorderNode(Node):
                                 t.max_take_delay_ns = now_wall - rx
                         else:
                             log_ns = mono()
+                        # per topic never earlier than the previous sample: a reliable reader holds a
+                        # sample back until the one before it is retransmitted, so reception times can
+                        # run backwards in take order, and readers sort by log_time (rosbags does)
+                        if log_ns < t.last_log_ns:
+                            log_ns = t.last_log_ns
+                        t.last_log_ns = log_ns
                         seq = info.get('publication_sequence_number')
                         if seq is not None:
                             last = t.last_seq

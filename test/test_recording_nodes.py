@@ -421,8 +421,7 @@ def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
                 assert 'e_rad' in msg.name and len(msg.name) == len(msg.position)
     for topic in TYPES:
         assert len(stamps[topic]) == counts[topic]['written'], topic
-        if not counts[topic]['reordered']:  # retransmitted samples are written in arrival order
-            assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
+        assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
     expected = [k * 1_000_000 for k in range(STEPS)]
     # joint states (and /clock): every step once; repeats only from the sim's lockstep retries
     for topic in ('/joint_states', '/clock'):
