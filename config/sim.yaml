@@ -44,16 +44,16 @@ sim:
     spring_rest_length_m: 0.04
     # Coupling inertia θ_w (eq 29) [kg*m^2]; float in [0.0, 10.0]
     coupling_inertia_kg_m2: 0.0005
-    # Quadrature counts per output revolution (16 PPR × 131 × 4) [counts/rev]; int in [1, 10000000]
+    # Quadrature counts per output revolution (16 PPR × 131 × 4) [counts/rev]; int in [1, 10000000] (read-only)
     encoder_counts_per_rev: 8384
     # Shaft position at t = 0 (on the trajectory) [rad]; float in [-1000000.0, 1000000.0]
     initial_position_rad: 12.566370614359172
     # Shaft velocity at t = 0 [rad/s]; float in [-1000.0, 1000.0]
     initial_velocity_rad_s: 0.0
     # --- Simulator node (rfpt_sim.sim_node)
-    # 'lockstep': steps when the command for the current step arrived, publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock; one of 'lockstep', 'realtime'
+    # 'lockstep': steps when the command for the current step arrived, publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock; one of 'lockstep', 'realtime' (read-only)
     mode: 'lockstep'
-    # Stop (and exit) after this much simulated time; 0 runs forever [s]; float in [0.0, 10000000.0]
+    # Stop (and exit) after this much simulated time; 0 runs forever [s]; float in [0.0, 10000000.0] (read-only)
     duration_s: 0.0
     # Realtime: no fresh command for this long → PWM 0 (as the MCU watchdog) [s]; float in (0.0, 10.0]
     command_timeout_s: 0.1
@@ -61,7 +61,7 @@ sim:
     lockstep_retry_s: 0.005
     # Give up if no controller answers within this long [s]; float in [0.1, 3600.0]
     start_timeout_s: 30.0
-    # Joint name in joint_states; any string
+    # Joint name in joint_states; any string (read-only)
     joint_name: 'motor'
-    # Write a JSON summary (steps, misses, latency) here at exit; empty: none; any string
+    # Write a JSON summary (steps, misses, latency) here at exit; empty: none; any string (read-only)
     summary_file: ''

@@ -75,6 +75,7 @@ def run_experiment(cfg: ExperimentConfig, keep_series: bool = True) -> dict:
     measure = plant.measured_position_rad
     est = ctrl.estimator
     t0 = time.perf_counter()
+    e_list = [0.0] * n
     for k in range(n):
         t = (k * dt_ns) * 1e-9
         q_meas = measure()
@@ -82,13 +83,14 @@ def run_experiment(cfg: ExperimentConfig, keep_series: bool = True) -> dict:
         q_true, w_true = plant.q_rad, plant.omega_rad_s
         pwm = step_ctrl(t, q_meas, applied)
         step_plant(pwm)
-        e_arr[k] = ctrl.q_n - q_meas
+        e_list[k] = ctrl.q_n - q_meas
         if cols is not None:
             row = (t, ctrl.q_n, q_meas, q_true, ctrl.q_n - q_meas, ctrl.qd_n, est.qd_rad_s, w_true,
                    ctrl.qdd_n, est.qdd_rad_s2, ctrl.qdd_des, ctrl.d_prev, pwm, applied, ctrl.iterations)
             for c, v in zip(SERIES_COLUMNS, row):
                 cols[c][k] = v
     wall = time.perf_counter() - t0
+    e_arr[:] = e_list
     window = cfg.scoring_window()
     out = tracking_indices(t_arr, e_arr, window)
     out.update({'window_s': list(window), 'steps_run': n, 'wall_s': wall,

@@ -60,7 +60,7 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
     P('spring_rest_length_m', float, 0.04, 'm', 'Spring length l_r0 at q = 0 (eq 29)', min=0.0, max=1.0),
     P('coupling_inertia_kg_m2', float, 5e-4, 'kg*m^2', 'Coupling inertia θ_w (eq 29)', min=0.0, max=10.0),
     P('encoder_counts_per_rev', int, 8384, 'counts/rev', 'Quadrature counts per output revolution '
-      '(16 PPR × 131 × 4)', min=1, max=10_000_000),
+      '(16 PPR × 131 × 4)', min=1, max=10_000_000, read_only=True),
     P('initial_position_rad', float, 4.0 * math.pi, 'rad', 'Shaft position at t = 0 (on the trajectory)',
       min=-1e6, max=1e6),
     P('initial_velocity_rad_s', float, 0.0, 'rad/s', 'Shaft velocity at t = 0', min=-1e3, max=1e3),
@@ -70,17 +70,18 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
 #: Node-level parameters of the simulator node.
 SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
     P('mode', str, 'lockstep', '', "'lockstep': steps when the command for the current step arrived, "
-      "publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock", choices=('lockstep', 'realtime')),
+      "publishes /clock, deterministic; 'realtime': 1 kHz on the wall clock", choices=('lockstep', 'realtime'), read_only=True),
     P('duration_s', float, 0.0, 's', 'Stop (and exit) after this much simulated time; 0 runs forever',
-      min=0.0, max=1e7),
+      min=0.0, max=1e7, read_only=True),
     P('command_timeout_s', float, 0.1, 's', 'Realtime: no fresh command for this long → PWM 0 '
       '(as the MCU watchdog)', min=0.0, max=10.0, exclusive_min=True),
     P('lockstep_retry_s', float, 0.005, 's', 'Lockstep: re-publish the joint state if its command has not '
       'arrived after this long (best-effort loss)', min=0.001, max=10.0),
     P('start_timeout_s', float, 30.0, 's', 'Give up if no controller answers within this long', min=0.1,
       max=3600.0),
-    P('joint_name', str, 'motor', '', 'Joint name in joint_states'),
-    P('summary_file', str, '', '', 'Write a JSON summary (steps, misses, latency) here at exit; empty: none'),
+    P('joint_name', str, 'motor', '', 'Joint name in joint_states', read_only=True),
+    P('summary_file', str, '', '', 'Write a JSON summary (steps, misses, latency) here at exit; empty: none',
+      read_only=True),
 ])
 
 

@@ -76,6 +76,23 @@ class GearMotorPlant:
         self.params = PLANT_PARAMS.validate(params or {})
         self.reset()
 
+    def set_params(self, changes: Mapping[str, Any]) -> dict:
+        """Validated change of plant parameters, applied from the next step (state kept).
+
+        Raises
+        ------
+        rfpt_controller.paramspec.ParamError
+            A bad value or a read-only parameter; nothing is changed.
+        """
+        from rfpt_controller.paramspec import ParamError
+
+        for name in changes:
+            if name in PLANT_PARAMS and PLANT_PARAMS[name].read_only:
+                raise ParamError(name, 'read-only (structural); set it at start-up')
+        self.params = PLANT_PARAMS.validate(changes, base=self.params)
+        self._configure()
+        return self.params
+
     def reset(self, q0_rad: float | None = None, omega0_rad_s: float | None = None) -> None:
         """Back to the initial state (``initial_position_rad`` unless given), command 0."""
         p = self.params
@@ -92,6 +109,22 @@ class GearMotorPlant:
         self._rad_per_count = 2.0 * math.pi / self._cpr
         # encoder zero at power-up is the initial position: counts are relative, positions absolute
         self._count_offset = math.floor(self.q_rad / self._rad_per_count + 1e-9)
+        self._configure()
+
+    def _configure(self) -> None:
+        p = self.params
+        spring = p['spring_enabled']
+        l_e, l_t = p['spring_lever_m'], p['spring_mount_distance_m']
+        inertia = p['inertia_kg_m2'] + (p['coupling_inertia_kg_m2'] if spring else 0.0)
+        h = self.dt_s / p['substeps']
+        # constants of the substep loop, read once (a dict lookup each per step cost ~0.6 µs)
+        self._consts = (p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'], h, p['resistance_ohm'],
+                        p['back_emf_v_s_per_rad'], p['torque_constant_nm_per_a'], p['viscous_friction_nm_s_per_rad'],
+                        p['coulomb_friction_nm'], p['static_friction_nm'], 1.0 / p['stribeck_velocity_rad_s'],
+                        p['stick_velocity_rad_s'], spring, h / inertia,
+                        p['spring_stiffness_n_per_m'] * l_e * l_t, p['spring_rest_length_m'],
+                        l_e * l_e + l_t * l_t, 2.0 * l_e * l_t,
+                        p['static_friction_nm'] - p['coulomb_friction_nm'])
 
     def apply_pwm(self, pwm: float) -> float:
         """What the MCU and H-bridge make of a command: non-finite → 0, clamp, integer rounding."""
@@ -133,28 +166,10 @@ class GearMotorPlant:
 
     def _integrate(self, u: float, n: int) -> None:
         """``n`` substeps of dt/substeps with the (sanitised) PWM ``u`` held."""
-        p = self.params
-        v = h_bridge_voltage(u, p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'])
+        (supply_v, pwm_max, dead_zone, h, r_ohm, k_e, k_t, b, tau_c, tau_s, inv_vs, w_stick, spring, inv_j_h,
+         k_spring, l_r0, l2, l2x, dc) = self._consts
+        v = h_bridge_voltage(u, supply_v, pwm_max, dead_zone)
         self.voltage_v = v
-        h = self.dt_s / p['substeps']
-        r_ohm = p['resistance_ohm']
-        k_e = p['back_emf_v_s_per_rad']
-        k_t = p['torque_constant_nm_per_a']
-        b = p['viscous_friction_nm_s_per_rad']
-        tau_c = p['coulomb_friction_nm']
-        tau_s = p['static_friction_nm']
-        v_s = p['stribeck_velocity_rad_s']
-        w_stick = p['stick_velocity_rad_s']
-        spring = p['spring_enabled']
-        inertia = p['inertia_kg_m2'] + (p['coupling_inertia_kg_m2'] if spring else 0.0)
-        inv_j_h = h / inertia
-        d_s, l_e, l_t, l_r0 = (p['spring_stiffness_n_per_m'], p['spring_lever_m'],
-                               p['spring_mount_distance_m'], p['spring_rest_length_m'])
-        k_spring = d_s * l_e * l_t
-        l2 = l_e * l_e + l_t * l_t
-        l2x = 2.0 * l_e * l_t
-        dc = tau_s - tau_c
-        inv_vs = 1.0 / v_s
         q, w = self.q_rad, self.omega_rad_s
         stuck = False
         cos, sin, sqrt, exp = math.cos, math.sin, math.sqrt, math.exp
@@ -174,7 +189,9 @@ class GearMotorPlant:
                 tau_net = tau_drive - (tau_s if tau_drive > 0.0 else -tau_s) - b * w
             else:
                 r = w * inv_vs
-                mag = tau_c + dc * exp(-r * r)
+                r2 = r * r
+                # Stribeck term; beyond |ω| = 6 v_s it is below e^-36 ≈ 2e-16 of τ_s - τ_c: skip the exp
+                mag = tau_c + dc * exp(-r2) if r2 < 36.0 else tau_c
                 tau_net = tau_drive - (mag if w > 0.0 else -mag) - b * w
             w_new = w + tau_net * inv_j_h
             if (w > 0.0 and w_new < 0.0) or (w < 0.0 and w_new > 0.0):

@@ -110,6 +110,20 @@ class SimNode(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(encode_clock(stamp_ns))
 
+    def _apply_pending(self) -> None:
+        """Accepted parameter changes take effect at a step boundary."""
+        changes = self.params.take_pending()
+        if not changes:
+            return
+        plant_changes = {k: v for k, v in changes.items() if k in PLANT_PARAMS}
+        if plant_changes:
+            self.plant.set_params(plant_changes)
+        if 'command_timeout_s' in changes:
+            self.timeout_ns = int(changes['command_timeout_s'] * 1e9)
+        if 'lockstep_retry_s' in changes:
+            self.retry_s = changes['lockstep_retry_s']
+        self.get_logger().info(f'applied parameter change at step {self.k}: {changes}')
+
     def _finish(self, reason: str = '') -> None:
         if self.done.is_set():
             return
@@ -149,6 +163,7 @@ class SimNode(Node):
         if self.done.is_set() or stamp_ns != self._stamp_ns:
             self.stats['unmatched_commands'] += 1
             return
+        self._apply_pending()
         # lockstep latency: publication of the joint state to arrival of its command
         self.latencies_ns.append(now_ns - self._pub_wall_ns)
         self.plant.step(pwm)
@@ -248,6 +263,7 @@ class SimNode(Node):
                     if held_stamp >= 0 or k * dt_ns > self.timeout_ns:
                         stats['command_timeouts'] += 1
                     held = before = 0.0
+                self._apply_pending()
                 plant.step_switching(before, held, frac)
                 stats['steps'] += 1
                 if self.n_steps >= 0 and k >= self.n_steps:
