@@ -231,7 +231,8 @@ sys.exit(sim_node.main(sys.argv))
 
 def _live_attempt(tmp, attempt, collector):
     """One live lockstep run recorded by a recorder process; returns the artefacts."""
-    procs = Procs(tmp)
+    procs = Procs(tmp / f'live{attempt}')
+    procs.log_dir.mkdir()
     bag = tmp / f'run{attempt}.mcap'
     summary = tmp / f'run{attempt}_recorder.json'
     sim_summary = tmp / f'run{attempt}_sim.json'
@@ -336,7 +337,8 @@ def replayed(live):
 
 def _replay_attempt(live, attempt):
     tmp = live['tmp']
-    procs = Procs(tmp)
+    procs = Procs(tmp / f'replay{attempt}')
+    procs.log_dir.mkdir()
     killed, complete, efbig = (tmp / f'killed{attempt}.mcap', tmp / f'replayed{attempt}.mcap',
                                tmp / f'efbig{attempt}.mcap')
     complete_json = tmp / f'replayed{attempt}.json'
