@@ -61,6 +61,8 @@ sim:
     lockstep_retry_s: 0.005
     # Give up if no controller answers within this long [s]; float in [0.1, 3600.0]
     start_timeout_s: 30.0
+    # Start stepping once joint_states has this many subscribers (controller, recorder, ...), so nothing of the run goes unrecorded; int in [0, 100] (read-only)
+    wait_for_subscribers: 1
     # Joint name in joint_states; any string (read-only)
     joint_name: 'motor'
     # Write a JSON summary (steps, misses, latency) here at exit; empty: none; any string (read-only)

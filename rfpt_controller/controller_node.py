@@ -34,6 +34,9 @@ from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
 #: QoS of the 1 kHz loop topics: best effort, depth 1 (DESIGN.md §4).
 LOOP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+#: Publisher side of the loop topics: best effort, but a deeper writer history. Measured: with a
+#: depth-1 writer a recorder (a second, slower reader) lost ~0.5 % of the loop samples in transport.
+LOOP_PUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
 #: QoS of the recorded side topics: reliable with a deep history so a recorder loses nothing.
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -59,7 +62,7 @@ class ControllerNode(Node):
         self.publish_internals = values['publish_internals']
         self.timeout_s = values['joint_state_timeout_s']
 
-        self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_QOS)
+        self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_PUB_QOS)
         self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
         self.internals_pub = self.create_publisher(JointState, 'rfpt/internals', RECORD_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)

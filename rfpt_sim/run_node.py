@@ -30,9 +30,10 @@ from .params import PLANT_PARAMS, SIM_NODE_PARAMS
 DEFAULT_DOMAIN_ID = 42
 
 
-def _params_yaml(cfg, mode: str, summary_file: str) -> str:
+def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1) -> str:
     """One ROS parameter file with the resolved controller and sim sections."""
-    sim_node = dict(SIM_NODE_PARAMS.defaults(), mode=mode, duration_s=cfg.seconds, summary_file=summary_file)
+    sim_node = dict(SIM_NODE_PARAMS.defaults(), mode=mode, duration_s=cfg.seconds, summary_file=summary_file,
+                    wait_for_subscribers=subscribers)
     ctrl = to_ros_params_yaml('controller', CONTROLLER_PARAMS, cfg.controller)
     ctrl_node = to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS).split('  ros__parameters:\n', 1)[1]
     sim = to_ros_params_yaml('sim', PLANT_PARAMS, cfg.plant)
@@ -163,7 +164,7 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     summary_file = os.path.join(tmp, 'sim-summary.json')
     params = os.path.join(tmp, 'params.yaml')
     with open(params, 'w', encoding='utf-8') as fh:
-        fh.write(_params_yaml(cfg, mode, summary_file))
+        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1))
     py = sys.executable
     collector = InternalsCollector(reliable=False)
     ctrl = sim = rec = emu = None

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
+from rfpt_controller.controller_node import LOOP_PUB_QOS, LOOP_QOS, stamp_to_ns
 from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
 from rfpt_controller.node_params import ValidatedParams, declare_tables, handle_help
@@ -75,8 +75,9 @@ class SimNode(Node):
         self.timeout_ns = int(values['command_timeout_s'] * 1e9)
         self.retry_s = values['lockstep_retry_s']
         self.start_timeout_s = values['start_timeout_s']
+        self.wait_for_subscribers = values['wait_for_subscribers']
         self.summary_file = values['summary_file']
-        self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
+        self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.mode == 'lockstep' else None
         self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS, raw=True)
@@ -181,6 +182,13 @@ class SimNode(Node):
         Lockstep: publish step 0, then step on each matching command. Realtime: start the 1 kHz
         plant thread and take commands as they come.
         """
+        deadline = time.monotonic() + self.start_timeout_s
+        while (self.js_pub.get_subscription_count() < self.wait_for_subscribers and rclpy.ok()
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+        if self.wait_for_subscribers:
+            time.sleep(0.2)  # matched on our side; give the readers' side of the match a moment
+        self._t_start = time.monotonic()
         if self.mode == 'realtime':
             thread = threading.Thread(target=self.realtime_loop, name='sim-1kHz', daemon=True)
             thread.start()
