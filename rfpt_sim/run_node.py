@@ -161,6 +161,7 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
         timeout_s = 60.0 + (4.0 if mode == 'lockstep' else 2.0) * cfg.seconds
     tmp = tempfile.mkdtemp(prefix='rfpt-run-')
     logs = log_dir or tmp
+    os.makedirs(logs, exist_ok=True)
     summary_file = os.path.join(tmp, 'sim-summary.json')
     params = os.path.join(tmp, 'params.yaml')
     with open(params, 'w', encoding='utf-8') as fh:
