@@ -162,63 +162,6 @@ def bench_floor(seconds: float = 5.0) -> dict:
     return {'bare_loop': {'miss_ratio': misses / n, 'wake_late_us': _percentiles(late)}}
 
 
-def bench_executors(domain_id: int, n: int = 3000) -> dict:
-    """Round trip through an echo process served by SingleThreadedExecutor, EventsExecutor, or the
-    DirectSubscription loop of the testbench nodes (the measuring side is the same for all)."""
-    import signal
-    import subprocess
-
-    import rclpy
-    from sensor_msgs.msg import JointState
-
-    from rfpt_controller.controller_node import LOOP_QOS
-    from rfpt_controller.fast_loop_node import DirectSubscription
-    from rfpt_record.cdr import encode_joint_state_fields
-
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('bench_ping', context=ctx)
-    pub = node.create_publisher(JointState, 'rfpt/bench_ping', LOOP_QOS)
-    sub = DirectSubscription(node, JointState, 'rfpt/bench_pong', LOOP_QOS, raw=True)
-    msg = encode_joint_state_fields(0, 0, '', ['motor'], [1.0], (), [2.0])
-    out = {}
-    try:
-        for kind in ('single', 'events', 'direct'):
-            proc = subprocess.Popen([sys.executable, '-m', 'rfpt_sim.echo_node', kind], env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            try:
-                t_end = time.monotonic() + 20
-                while node.count_subscribers('rfpt/bench_ping') == 0 and time.monotonic() < t_end:
-                    time.sleep(0.05)
-                time.sleep(0.5)
-                rtt, lost = [], 0
-                for _ in range(n):
-                    t0 = time.perf_counter_ns()
-                    pub.publish(msg)
-                    if sub.take(0.05) is None:
-                        lost += 1
-                    else:
-                        rtt.append(time.perf_counter_ns() - t0)
-                out[kind] = dict(_percentiles(rtt) if rtt else {'p50': None}, lost=lost)
-            finally:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(5)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            while sub.take(0.01) is not None:
-                pass
-    finally:
-        sub.destroy()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-    return {'executors_rtt_us': out}
-
-
 def machine_info() -> dict:
     """What the numbers were measured on."""
     info = {'python': sys.version.split()[0], 'numpy': np.__version__, 'cpus': os.cpu_count(),
@@ -257,6 +200,8 @@ def main(args=None) -> int:
         out.update(bench_offline())
     if 'executors' in parts:
         log('[bench] executors: echo round trip, SingleThreaded vs Events vs direct wait set ...')
+        from .echo_node import bench_executors
+
         out.update(bench_executors(ns.domain_id))
     if 'lockstep' in parts:
         log(f'[bench] (c) lockstep ROS loop, {ns.lockstep_seconds:g} s ...')
@@ -267,16 +212,16 @@ def main(args=None) -> int:
         out.update(bench_realtime(ns.realtime_seconds, ns.domain_id))
     if 'recorder' in parts:
         try:
-            from rfpt_record.bench_recorder import bench_recorder
+            from rfpt_record.recorder_bench_node import bench_recorder
         except ImportError:
             out['recorder'] = None
         else:
             log('[bench] (e) recorder at 3 topics x 1 kHz ...')
             out['recorder'] = bench_recorder(ns.domain_id)
     if ns.json:
-        print(json.dumps(out))
+        print(json.dumps(out), flush=True)
         return 0
-    print(json.dumps(out, indent=2))
+    print(json.dumps(out, indent=2), flush=True)
     return 0
 
 

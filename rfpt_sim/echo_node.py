@@ -6,6 +6,7 @@ EventsExecutor, or the DirectSubscription loop the testbench nodes use.
 """
 from __future__ import annotations
 
+import os
 import sys
 
 import rclpy
@@ -14,6 +15,63 @@ from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_QOS
 from rfpt_controller.fast_loop_node import DirectSubscription
+
+
+def bench_executors(domain_id: int, n: int = 3000) -> dict:
+    """Round trip through an echo process served by SingleThreadedExecutor, EventsExecutor, or the
+    DirectSubscription loop of the testbench nodes (the measuring side is the same for all)."""
+    import signal
+    import subprocess
+    import time
+
+    from rfpt_record.cdr import encode_joint_state_fields
+
+    from .bench import _percentiles
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_ping', context=ctx)
+    pub = node.create_publisher(JointState, 'rfpt/bench_ping', LOOP_QOS)
+    sub = DirectSubscription(node, JointState, 'rfpt/bench_pong', LOOP_QOS, raw=True)
+    msg = encode_joint_state_fields(0, 0, '', ['motor'], [1.0], (), [2.0])
+    out = {}
+    try:
+        for kind in ('single', 'events', 'direct'):
+            proc = subprocess.Popen([sys.executable, '-m', 'rfpt_sim.echo_node', kind], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                t_end = time.monotonic() + 20
+                while node.count_subscribers('rfpt/bench_ping') == 0 and time.monotonic() < t_end:
+                    time.sleep(0.05)
+                time.sleep(0.5)
+                rtt, lost = [], 0
+                for _ in range(n):
+                    t0 = time.perf_counter_ns()
+                    pub.publish(msg)
+                    if sub.take(0.05) is None:
+                        lost += 1
+                        if lost >= 50 and not rtt:
+                            break  # this flavour does not answer (EventsExecutor here): stop waiting
+                    else:
+                        rtt.append(time.perf_counter_ns() - t0)
+                out[kind] = dict(_percentiles(rtt) if rtt else {'p50': None}, lost=lost)
+            finally:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            while sub.take(0.01) is not None:
+                pass
+    finally:
+        sub.destroy()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    return {'executors_rtt_us': out}
 
 
 def main(args=None) -> int:

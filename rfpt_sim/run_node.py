@@ -370,7 +370,7 @@ def main(args=None) -> int:
     if ns.json:
         if ns.record and ns.report:
             res['report'] = _report_json(ns)
-        print(json.dumps(res))
+        print(json.dumps(res), flush=True)
     else:
         w = res['window_s']
         line = (f"{res['mode']} s={res['steps']} spring={'on' if res['spring'] else 'off'} window {w[0]:g}-{w[1]:g} s: "
@@ -383,7 +383,7 @@ def main(args=None) -> int:
         if res.get('link'):
             lk = res['link']
             line += '\n  link: ' + ', '.join(f'{k} {v}' for k, v in lk.items() if 'error' in k or k.startswith('gap'))
-        print(line)
+        print(line, flush=True)
         if 'recording' in res:
             r = res['recording']
             print(f"  recorded {r['written']} messages to {r['path']} ({r['dropped']} dropped, {r['lost']} lost in "
