@@ -59,7 +59,8 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
                         rtt.append(time.perf_counter_ns() - t0)
                 out[kind] = dict(_percentiles(rtt) if rtt else {'p50': None}, lost=lost)
             finally:
-                proc.send_signal(signal.SIGINT)
+                # the EventsExecutor echo spins and ignores SIGINT: end it hard
+                proc.send_signal(signal.SIGKILL if kind == 'events' else signal.SIGINT)
                 try:
                     proc.wait(5)
                 except subprocess.TimeoutExpired:
