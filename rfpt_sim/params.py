@@ -115,6 +115,7 @@ def _node_section(table: ParamTable) -> str:
 
 def generated_files() -> dict:
     """Relative path → content of every file generated from the parameter specs."""
+    from rfpt_bridge.bridge_params import BRIDGE_PARAMS
     from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
     doc = ['# Parameters', '',
@@ -124,11 +125,13 @@ def generated_files() -> dict:
            '## Controller node (`controller`)', '', markdown_table(CONTROLLER_PARAMS),
            'Node wiring:', '', markdown_table(CONTROLLER_NODE_PARAMS),
            '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS),
-           'Node wiring:', '', markdown_table(SIM_NODE_PARAMS)]
+           'Node wiring:', '', markdown_table(SIM_NODE_PARAMS),
+           '## Serial bridge node (`bridge`)', '', markdown_table(BRIDGE_PARAMS)]
     return {
         'config/controller.yaml': (to_ros_params_yaml('controller', CONTROLLER_PARAMS)
                                    + _node_section(CONTROLLER_NODE_PARAMS)),
         'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS) + _node_section(SIM_NODE_PARAMS),
+        'config/bridge.yaml': to_ros_params_yaml('bridge', BRIDGE_PARAMS),
         'docs/PARAMETERS.md': '\n'.join(doc),
     }
 

@@ -23,8 +23,10 @@ def test_config_yaml_round_trips_to_defaults():
     from rfpt_controller.params import CONTROLLER_NODE_PARAMS
     from rfpt_sim.params import SIM_NODE_PARAMS
 
+    from rfpt_bridge.bridge_params import BRIDGE_PARAMS
+
     for node, tables in (('controller', (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)),
-                         ('sim', (PLANT_PARAMS, SIM_NODE_PARAMS))):
+                         ('sim', (PLANT_PARAMS, SIM_NODE_PARAMS)), ('bridge', (BRIDGE_PARAMS,))):
         vals = load_ros_params_yaml(str(root / 'config' / f'{node}.yaml'), [node])
         assert set(vals) == {n for t in tables for n in t.names()}
         for table in tables:

@@ -1,0 +1,46 @@
+# Serial bridge node (rfpt_bridge.bridge_node). Generated from the parameter spec; edit values, not names.
+# Regenerate: python -m rfpt_sim.params --write-config
+bridge:
+  ros__parameters:
+    # Serial port path of the Teensy; prefer the stable /dev/serial/by-id/usb-Teensyduino_USB_Serial_<serial>-if00 link (or the emulator link); any string (read-only)
+    port: '/dev/ttyACM0'
+    # Baud rate passed to the port (USB CDC ignores it) [bit/s]; int in [1200, 12000000] (read-only)
+    baud_rate: 115200
+    # First wait before reopening a failed port; doubles per failed attempt [s]; float in [0.001, 60.0]
+    reconnect_backoff_min_s: 0.05
+    # Upper bound of the reopen wait [s]; float in [0.001, 600.0]
+    reconnect_backoff_max_s: 1.0
+    # Wait this long for the HELLO_ACK before retrying the HELLO (PROTOCOL §7) [s]; float in [0.01, 10.0]
+    hello_timeout_s: 0.2
+    # HELLOs sent per connection attempt before the port is closed and reopened with backoff; int in [1, 100]
+    hello_retries: 5
+    # No telemetry for this long: link reported stale (WARN), commands are no longer forwarded [s]; float in [0.002, 60.0]
+    telemetry_stale_s: 0.05
+    # No telemetry for this long: the port is closed and reopened (new session, board comes back DISARMED) [s]; float in [0.01, 600.0]
+    telemetry_lost_s: 0.5
+    # A command answering a telemetry frame received longer ago than this is dropped (counted), never sent [s]; float in [0.0005, 1.0]
+    command_stale_s: 0.01
+    # Commands whose rounded magnitude exceeds this are refused (counted, never sent); the MCU clamps to 255 on its own [PWM]; int in [0, 255]
+    pwm_limit: 255
+    # Joint name in joint_states; commands naming other joints only are refused; any string (read-only)
+    joint_name: 'motor'
+    # Quadrature counts per output revolution (FIT0185: 16 PPR x 131 x 4) [counts/rev]; int in [1, 10000000] (read-only)
+    counts_per_rev: 8384
+    # Position at encoder count 0 (the MCU counts from 0 at boot; the run starts on the trajectory, q(0) = 4π) [rad]; float in [-1000000.0, 1000000.0] (read-only)
+    initial_position_rad: 12.566370614359172
+    # Send ARM once, right before the first valid command of the first connection (so the controller is already answering). Never re-armed automatically after a reconnect: the board stays DISARMED until ~/arm; true or false (read-only)
+    arm_on_start: false
+    # Joint-state stamps remembered for matching commands to telemetry seq numbers (256 = 256 ms at 1 kHz); int in [8, 65536] (read-only)
+    stamp_map_size: 256
+    # Period of /diagnostics [s]; float in [0.01, 60.0] (read-only)
+    diagnostics_period_s: 1.0
+    # ~/arm and ~/disarm wait this long for telemetry showing the new state [s]; float in [0.005, 10.0]
+    arm_timeout_s: 0.2
+    # A write that blocks longer is abandoned (counted); the link is not torn down for it [s]; float in [0.0001, 1.0] (read-only)
+    write_timeout_s: 0.005
+    # Write a JSON summary of the link counters here at exit; empty: none; any string (read-only)
+    summary_file: ''
+    # Stop (DISARM, write the summary, exit) once the joint-state stamps reach this much MCU time; 0 runs until SIGINT/SIGTERM [s]; float in [0.0, 10000000.0] (read-only)
+    duration_s: 0.0
+    # Exit with an error if no command could be forwarded within this long after start; 0 waits forever [s]; float in [0.0, 3600.0] (read-only)
+    start_timeout_s: 0.0
