@@ -49,6 +49,16 @@ class ReportError(ValueError):
 
 
 # ---------------------------------------------------------------------------------- loading
+
+def _save(fig, title: str, path: str) -> str:
+    """Title, write and close a figure; return its path."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
 def _unique_by_stamp(cols: dict) -> dict:
     """Rows with distinct stamps (first occurrence kept), in stamp order."""
     stamps = cols['stamp_ns']
@@ -337,11 +347,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
                          xycoords='axes fraction', fontsize=7, color='0.3')
     _phase_lines(ax2, run)
     ax2.legend(loc='lower right')
-    fig.suptitle(_title(run) + ' — position (left), tracking error (right)')
-    path = os.path.join(out_dir, 'position_error.png')
-    fig.savefig(path)
-    plt.close(fig)
-    written.append(path)
+    title = _title(run) + ' — position (left), tracking error (right)'
+    written.append(_save(fig, title, os.path.join(out_dir, 'position_error.png')))
 
     # (b) Fig 7: velocity and acceleration
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
@@ -360,11 +367,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
         ax.set_ylabel(f'angular {name} [{unit}]')
         ax.set_title(f'Angular {name}')
         ax.legend(loc='upper right')
-    fig.suptitle(_title(run) + ' — velocity (left), acceleration (right)')
-    path = os.path.join(out_dir, 'velocity_acceleration.png')
-    fig.savefig(path)
-    plt.close(fig)
-    written.append(path)
+    title = _title(run) + ' — velocity (left), acceleration (right)'
+    written.append(_save(fig, title, os.path.join(out_dir, 'velocity_acceleration.png')))
 
     # (c) Figs 8/10: deformed vs desired acceleration, multi-step phase | single-step phase
     if internals['stamp_ns'].size and 'qdd_des_rad_s2' in internals['names']:
@@ -394,11 +398,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
             ax.set_ylabel(r'$\ddot q$ [rad/s$^2$]  ($\ddot q^{Def}$ = PWM: $A_m$ = 1, $B_m$ = 0)')
             ax.set_title(f'{name}, {t_i[span[0]]:.1f}-{t_i[span[-1]]:.1f} s')
             ax.legend(loc='upper right')
-        fig.suptitle(_title(run) + ' — deformed and desired acceleration')
-        path = os.path.join(out_dir, 'deformation.png')
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+        title = _title(run) + ' — deformed and desired acceleration'
+        written.append(_save(fig, title, os.path.join(out_dir, 'deformation.png')))
 
     # (d) RLS: Θ by block and trace P
     thetas = sorted((n for n in internals['names'] if n.startswith('theta_') and n[6:].isdigit()),
@@ -439,11 +440,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
         ax.set_title('RLS covariance: trace P')
         for extra in flat[n_panels:]:
             extra.set_visible(False)
-        fig.suptitle(_title(run) + f' — Hammerstein model n = {n}, $n_a$ = {na}, $n_b$ = {nb}: RLS')
-        path = os.path.join(out_dir, 'rls.png')
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+        title = _title(run) + f' — Hammerstein model n = {n}, $n_a$ = {na}, $n_b$ = {nb}: RLS'
+        written.append(_save(fig, title, os.path.join(out_dir, 'rls.png')))
     return written
 
 
