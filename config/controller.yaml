@@ -20,6 +20,14 @@ controller:
     steps: 3
     # Virtual iterations: 'forecast' (RLS virtual response, DESIGN §2) or 'steffensen' (Aitken-accelerated forecast iteration); one of 'forecast', 'steffensen'
     multistep_method: 'forecast'
+    # Horizon of the virtual response forecast: 1 = the response at the next sample to the candidate (DESIGN §2, the default); 2 = the response two samples ahead with the candidate held, which stays informative when the plant applies commands late (see docs/TIMING.md) [steps]; int in [1, 2]
+    forecast_horizon_steps: 1
+    # Expected time from a measurement until its command acts, as a fraction of dt_s; the forecast feeds the plant the mix f·Q_{k-1} + (1-f)·Q. 0 = zero-order hold over the whole next interval (lockstep, the paper). Initial value when command_delay_estimate is true [sample periods]; float in [0.0, 1.0]
+    command_delay_fraction: 0.0
+    # Estimate command_delay_fraction online from the applied PWM the plant echoes (exactly 0 while the echo equals the command up to integer rounding, as in lockstep); true or false
+    command_delay_estimate: true
+    # Forgetting factor of the command-delay estimate (0.999: ~1 s memory at 1 kHz); float in [0.9, 0.99999]
+    command_delay_forgetting: 0.999
     # Control step from which the deformation G is applied (before: q̈^Def = q̈^Des) [steps]; int in [0, inf]
     deformation_start_step: 1500
     # Control step from which `steps` iterations are made (before: one) [steps]; int in [0, inf]

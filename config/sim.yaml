@@ -32,6 +32,8 @@ sim:
     dead_zone_pwm: 20.0
     # Round the command to an integer PWM as the MCU does; true or false
     pwm_integer: true
+    # Modelled time from the measurement until its command acts (offline runs and the lockstep sim; 0 = zero-order hold over the next interval, the paper). The realtime sim ignores it: there the latency is the real one [s]; float in [0.0, 0.1]
+    command_latency_s: 0.0
     # Spring load of eq 29 attached (with the coupling inertia θ_w); true or false
     spring_enabled: false
     # Spring constant D_s (eq 29) [N/m]; float in [0.0, 100000.0]

@@ -10,8 +10,9 @@ from typing import Any, Mapping
 
 
 from .deformation import deform
+from .delay import CommandDelayEstimator
 from .estimator import BackwardDifferenceEstimator, tustin_lowpass_coefficients
-from .hammerstein import HammersteinRegressor, RecursiveLeastSquares, forecast_poly
+from .hammerstein import HammersteinRegressor, RecursiveLeastSquares, forecast_poly, forecast_two_step
 from .kinematic import KinematicBlock
 from .params import CONTROLLER_PARAMS
 from .trajectory import CosineTrajectory
@@ -22,6 +23,11 @@ STATUS_BAD_MEASUREMENT = 'bad_measurement'
 STATUS_DISABLED = 'disabled'
 
 MAX_STEPS = CONTROLLER_PARAMS['steps'].max
+#: Largest command-delay fraction the one-step forecast uses: a command landing at the very end of
+#: the interval does not move the next sample at all, so the one-step forecast would lose its
+#: dependence on the candidate. Plants that apply commands at the next tick (f = 1, the Teensy
+#: firmware) want ``forecast_horizon_steps = 2``.
+ONE_STEP_MAX_DELAY = 0.9
 
 
 class RfptController:
@@ -35,7 +41,11 @@ class RfptController:
     3. :math:`D_1 = G(\\ddot q^{Des}_k, D_{prev}, y_k)` (eq 9, corrected);
     4. virtual iterations j = 2..s: :math:`\\hat y = \\psi_{k+1}(A_m D_{j-1} + B_m)^T\\hat\\Theta`,
        :math:`D_j = G(\\ddot q^{Des}_k, D_{j-1}, \\hat y)` (the paper's missing eqs 27-28, as
-       reconstructed in DESIGN.md §2);
+       reconstructed in DESIGN.md §2). Two options, both measured in docs/TIMING.md: a plant that
+       applies the command a fraction f of the interval late sees :math:`\\bar u = f Q_{k-1} +
+       (1-f) Q` (f fixed or estimated online, :class:`~rfpt_controller.delay.CommandDelayEstimator`;
+       f = 0 is the paper's loop), and ``forecast_horizon_steps = 2`` forecasts
+       :math:`\\hat y_{k+2}` with the candidate held for two intervals;
     5. :math:`Q_k = \\mathrm{sat}(A_m D_s + B_m)` (eq 35); :math:`D_{prev}` is the value consistent
        with the saturated command (anti-windup).
 
@@ -59,6 +69,7 @@ class RfptController:
         a, b = tustin_lowpass_coefficients(p['filter_cutoff_hz'], self.dt_s)
         self.estimator = BackwardDifferenceEstimator(self.dt_s, a, b)
         self.kinematic = KinematicBlock(p['lambda_per_s'], self.dt_s)
+        self.delay = CommandDelayEstimator(p['command_delay_forgetting'], p['command_delay_fraction'])
         self.deformed = [0.0] * MAX_STEPS     # D_1 .. D_s of the last step
         self.forecasts = [0.0] * MAX_STEPS    # ŷ used for D_2 .. D_s (index j-1)
         self._apply_tunables(p)
@@ -75,6 +86,15 @@ class RfptController:
         self._k_c, self._b_c, self._a_c = p['k_c'], p['b_c'], p['a_c']
         self._a_m, self._b_m = p['a_m'], p['b_m']
         self._steps = p['steps']
+        self._horizon = p['forecast_horizon_steps']
+        delay_before = (self.delay.forgetting, self.delay.initial, getattr(self, '_delay_estimate', None))
+        self._delay_estimate = p['command_delay_estimate']
+        self.delay.configure(p['command_delay_forgetting'], p['command_delay_fraction'])
+        if not self._delay_estimate:
+            self.delay.fraction = p['command_delay_fraction']
+        elif delay_before != (self.delay.forgetting, self.delay.initial, True):
+            # estimating with a new initial value, memory or just switched on: start over from it
+            self.delay.reset()
         self._steffensen = p['multistep_method'] == 'steffensen'
         self._deform_from = p['deformation_start_step']
         self._multi_from = p['multistep_start_step']
@@ -114,6 +134,9 @@ class RfptController:
         self.kinematic.reset()
         self.rls.reset()
         self.regressor.reset()
+        self.delay.reset()
+        self._q_prev = 0.0      # Q_{k-2} at the next step
+        self._run_len = 0       # consecutive steps without lost samples (delay estimate needs 2)
         self._q0 = q0_rad
         self._started = False
         self.d_prev = 0.0
@@ -149,8 +172,12 @@ class RfptController:
             ``'bad_measurement'``) when an input is non-finite or out of range; controller state is
             then left untouched, so it resumes when data is sane again.
         """
+        # Q_{k-2}, Q_{k-1}: every call returns a command (0 when rejected), which the plant applies
+        q_km2, q_km1 = self._q_prev, self.command_pwm
+        self._q_prev = q_km1
         if not (math.isfinite(q_rad) and math.isfinite(applied_pwm) and math.isfinite(t_s)
                 and abs(q_rad) <= self._q_max and abs(applied_pwm) <= 1e4):
+            self._run_len = 0
             return self._reject()
         if not self._started:
             self.estimator.reset(q_rad if self._q0 is None else self._q0)
@@ -161,6 +188,11 @@ class RfptController:
             self._t_prev = t_s
             if gap > 0:
                 self._fill_gap(gap, q_rad, applied_pwm, t_s)
+                self._run_len = 0
+        self._run_len += 1
+        if self._delay_estimate and self._run_len > 2:
+            # the echo of the last interval against the commands that were sent
+            self.delay.update(q_km2, q_km1, applied_pwm)
         est = self.estimator
         qd_s, qdd_s = est.update(q_rad)
         if not abs(qdd_s) <= self._qdd_max:
@@ -197,12 +229,23 @@ class RfptController:
             if iters > 1:
                 # 4. virtual iterations on the forecast response of the identified model
                 theta = rls.theta
-                base = reg.forecast_base(theta)
-                coeffs = reg.input_coefficients(theta)
+                f = self.delay.fraction
+                two_step = self._horizon == 2
+                if two_step:
+                    terms = reg.two_step_terms(theta)
+                else:
+                    base = reg.forecast_base(theta)
+                    coeffs = reg.input_coefficients(theta)
+                    f = ONE_STEP_MAX_DELAY if f > ONE_STEP_MAX_DELAY else f
                 for j in range(1, iters):
                     q_try = a_m * d_out + b_m
                     q_try = lim if q_try > lim else (-lim if q_try < -lim else q_try)
-                    y_hat = forecast_poly(base, coeffs, q_try)
+                    # the next interval sees Q_{k-1} until the new command lands: ū = f Q_{k-1} + (1-f) Q
+                    u_next = q_try if f == 0.0 else f * q_km1 + (1.0 - f) * q_try
+                    if two_step:
+                        y_hat = forecast_two_step(terms, u_next, q_try)
+                    else:
+                        y_hat = forecast_poly(base, coeffs, u_next)
                     self.forecasts[j] = y_hat
                     d_out = deform(qdd_des, d_out, y_hat, k_c, b_c, a_c)
                     d[j] = d_out
@@ -254,7 +297,8 @@ class RfptController:
         """Labels of :meth:`internal_values`, in order (units in the names)."""
         s = MAX_STEPS if self._steps < 3 else self._steps
         labels = ['e_rad', 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', 'qd_S_rad_s', 'qdd_S_rad_s2',
-                  'qd_R_rad_s', 'qdd_R_rad_s2', 'command_pwm', 'iterations', 'trace_P', 'rls_error_rad_s2']
+                  'qd_R_rad_s', 'qdd_R_rad_s2', 'command_pwm', 'iterations', 'trace_P', 'rls_error_rad_s2',
+                  'command_delay_fraction']
         labels += [f'D_{j + 1}' for j in range(s)]
         labels += [f'y_hat_{j + 1}_rad_s2' for j in range(1, s)]
         labels += [f'theta_{i}' for i in range(self.regressor.size)]
@@ -266,7 +310,8 @@ class RfptController:
         est = self.estimator
         vals = [self.e_rad, self.kinematic.e_int_rad_s, self.e_dot_rad_s, self.qdd_des, est.qd_rad_s,
                 est.qdd_rad_s2, est.qd_raw_rad_s, est.qdd_raw_rad_s2, self.command_pwm,
-                float(self.iterations), self.rls.trace_p, getattr(self.rls, 'last_error', 0.0)]
+                float(self.iterations), self.rls.trace_p, getattr(self.rls, 'last_error', 0.0),
+                self.delay.fraction]
         vals += self.deformed[:s]
         vals += self.forecasts[1:s]
         vals += self.rls.theta.tolist()

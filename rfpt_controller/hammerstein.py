@@ -85,6 +85,47 @@ class HammersteinRegressor:
         return [item(slot) for slot in self.input_slots]
 
 
+    def two_step_terms(self, theta: np.ndarray) -> tuple:
+        """Parts of the two-step forecast :math:`\\hat y_{k+2}(u_k, Q)` not depending on the inputs.
+
+        Call after :meth:`advance` (ψ_{k+1} with an empty newest input slot). With ``u_k`` the PWM
+        applied during the next interval and ``Q`` held during the one after,
+
+        .. math:: \\hat y_{k+1} = \\psi_{k+1}(u_k)^T\\Theta,\\qquad
+                  \\hat y_{k+2} = \\psi_{k+2}(\\hat y_{k+1}, u_k, Q)^T\\Theta
+
+        where ψ_{k+2} is ψ_{k+1} shifted once, ŷ_{k+1} in the newest AR slot and Q in the newest
+        input slots. Returns ``(base1, c_new, base2, c_ar, c_prev)`` for :func:`forecast_two_step`.
+        """
+        psi = self.psi
+        base1 = psi.dot(theta).item()
+        c_new = self.input_coefficients(theta)
+        # ψ_{k+2} without the terms in ŷ_{k+1}, u_k and Q: the shifted history
+        shifted = np.empty_like(psi)
+        shifted[1:] = psi[:-1]
+        shifted[0] = 0.0
+        for slot in self.input_slots:
+            shifted[slot] = 0.0           # newest (Q) slot; also drops the element crossing blocks
+            if self.nb >= 1:
+                shifted[slot + 1] = 0.0   # u_k slot (ψ_{k+1} had it empty anyway)
+        base2 = shifted.dot(theta).item()
+        c_ar = theta.item(0) if self.na >= 1 else 0.0
+        c_prev = [theta.item(slot + 1) for slot in self.input_slots] if self.nb >= 1 else [0.0] * self.n
+        return base1, c_new, base2, c_ar, c_prev
+
+
+def forecast_two_step(terms: tuple, u_next: float, q: float) -> float:
+    """Two-step forecast :math:`\\hat y_{k+2}` from :meth:`HammersteinRegressor.two_step_terms`.
+
+    ``u_next`` is applied during the next interval, ``q`` during the one after.
+    """
+    base1, c_new, base2, c_ar, c_prev = terms
+    # ŷ_{k+1} = ψ_{k+1}(u_k)ᵀΘ
+    y1 = forecast_poly(base1, c_new, u_next)
+    # ŷ_{k+2} = base2 + Θ_0 ŷ_{k+1} + Σ_p Θ[slot_p+1] u_k^p + Σ_p Θ[slot_p] Q^p
+    return forecast_poly(forecast_poly(base2 + c_ar * y1, c_prev, u_next), c_new, q)
+
+
 def forecast_poly(base: float, coeffs: list, q: float) -> float:
     """``base + Σ_p coeffs[p-1]·q^p`` — the forecast of eq 19 with the regressor's other slots fixed."""
     out = base

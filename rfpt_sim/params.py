@@ -52,6 +52,9 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
     P('dead_zone_pwm', float, 20.0, 'PWM', 'abs(PWM) <= this gives no voltage; above, duty = '
       '(abs(PWM) - dead zone)/(pwm_max - dead zone)', min=0.0, max=65535.0),
     P('pwm_integer', bool, True, '', 'Round the command to an integer PWM as the MCU does'),
+    P('command_latency_s', float, 0.0, 's', 'Modelled time from the measurement until its command acts '
+      '(offline runs and the lockstep sim; 0 = zero-order hold over the next interval, the paper). The '
+      'realtime sim ignores it: there the latency is the real one', min=0.0, max=0.1),
     P('spring_enabled', bool, False, '', 'Spring load of eq 29 attached (with the coupling inertia θ_w)'),
     P('spring_stiffness_n_per_m', float, 300.0, 'N/m', 'Spring constant D_s (eq 29)', min=0.0, max=1e5),
     P('spring_lever_m', float, 0.03, 'm', 'Lever length l_e (eq 29)', min=0.0, max=1.0, exclusive_min=True),

@@ -109,6 +109,7 @@ class GearMotorPlant:
         self._rad_per_count = 2.0 * math.pi / self._cpr
         # encoder zero at power-up is the initial position: counts are relative, positions absolute
         self._count_offset = math.floor(self.q_rad / self._rad_per_count + 1e-9)
+        self._cmd_history = []
         self._configure()
 
     def _configure(self) -> None:
@@ -117,6 +118,14 @@ class GearMotorPlant:
         l_e, l_t = p['spring_lever_m'], p['spring_mount_distance_m']
         inertia = p['inertia_kg_m2'] + (p['coupling_inertia_kg_m2'] if spring else 0.0)
         h = self.dt_s / p['substeps']
+        # command latency as whole periods + a fraction (rounded to substeps by step_switching)
+        lat = p['command_latency_s'] / self.dt_s
+        self._latency_steps = int(math.floor(lat + 1e-9))
+        self._latency_frac = max(lat - self._latency_steps, 0.0)
+        if self._latency_frac < 1e-9:
+            self._latency_frac = 0.0
+        if not hasattr(self, '_cmd_history'):
+            self._cmd_history = []
         # constants of the substep loop, read once (a dict lookup each per step cost ~0.6 µs)
         self._consts = (p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'], h, p['resistance_ohm'],
                         p['back_emf_v_s_per_rad'], p['torque_constant_nm_per_a'], p['viscous_friction_nm_s_per_rad'],
@@ -138,12 +147,28 @@ class GearMotorPlant:
         return pwm
 
     def step(self, pwm: float) -> None:
-        """Advance one sample period with ``pwm`` held (zero-order hold)."""
-        u = self.apply_pwm(pwm)
-        self.applied_pwm = u
-        self._integrate(u, self.params['substeps'])
-        self.steps += 1
-        self.t_s = self.steps * self.dt_s
+        """Advance one sample period with the command ``pwm`` answering the current measurement.
+
+        With ``command_latency_s`` = 0 the command is held over the whole period (zero-order hold).
+        With a latency L = (m + f)·dt it acts from L after the measurement it answers: this period
+        runs on the command of m steps ago until f·dt, then on the one of m - 1 steps ago
+        (:meth:`step_switching`), as a plant side that applies commands on arrival.
+        """
+        if self._latency_steps == 0 and self._latency_frac == 0.0:
+            u = self.apply_pwm(pwm)
+            self.applied_pwm = u
+            self._integrate(u, self.params['substeps'])
+            self.steps += 1
+            self.t_s = self.steps * self.dt_s
+            return
+        hist = self._cmd_history
+        hist.append(pwm)
+        m = self._latency_steps
+        # commands older than the plant has seen are 0 (nothing was commanded before the start)
+        after = hist[-1 - m] if len(hist) > m else 0.0
+        before = hist[-2 - m] if len(hist) > m + 1 else 0.0
+        del hist[:-(m + 2)]
+        self.step_switching(before, after, self._latency_frac)
 
     def step_switching(self, pwm_before: float, pwm_after: float, switch_fraction: float) -> None:
         """Advance one sample period in which the command changed part-way through.

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from rfpt_controller.hammerstein import (HammersteinRegressor, RecursiveLeastSquares,
-                                         batch_least_squares, n_hammerstein_params)
+                                         batch_least_squares, forecast_two_step, n_hammerstein_params)
 
 
 def simulate_hammerstein(theta, n, na, nb, steps, seed, noise=0.0):
@@ -103,3 +103,26 @@ def test_forecast_equals_full_regressor_product():
     full = reg.psi.copy()
     full[3], full[7] = 1.7, 1.7 ** 2
     assert reg.forecast(base, theta, 1.7) == pytest.approx(float(full @ theta))
+
+
+@pytest.mark.parametrize('n, na, nb', [(2, 3, 3), (1, 2, 1), (3, 0, 2), (2, 2, 0), (1, 1, 4)])
+def test_two_step_forecast_equals_pushing_the_regressor_twice(n, na, nb):
+    import copy
+    rng = np.random.default_rng(11 + n + 10 * na + 100 * nb)
+    reg = HammersteinRegressor(n, na, nb)
+    theta = rng.normal(size=reg.size)
+    for _ in range(12):
+        reg.set_input(rng.normal())
+        reg.advance(rng.normal())
+    u_next, q = 0.8, -1.3
+    terms = reg.two_step_terms(theta)
+    # explicit: fill u_k, forecast ŷ_{k+1}, push it, fill Q, forecast ŷ_{k+2}
+    ref = copy.deepcopy(reg)
+    ref.set_input(u_next)
+    y1 = float(ref.psi @ theta)
+    ref.advance(y1)
+    ref.set_input(q)
+    expected = float(ref.psi @ theta)
+    assert forecast_two_step(terms, u_next, q) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    # and its first stage is the one-step forecast
+    assert terms[0] == pytest.approx(reg.forecast_base(theta))

@@ -188,9 +188,12 @@ def test_nan_joint_state_commands_zero_and_reports_error(probe, controller):
     assert probe.send(7_000_000, q0 - 0.01, 0.0) != 0.0
 
 
-def test_lockstep_run_equals_offline_experiment():
+@pytest.mark.parametrize('latency_s', [0.0, 6e-4])
+def test_lockstep_run_equals_offline_experiment(latency_s):
     cfg = ExperimentConfig(seconds=2.0)
     cfg.plant['spring_enabled'] = True
+    # with a modelled command latency the delay estimate and the mixed forecast run over DDS too
+    cfg.plant['command_latency_s'] = latency_s
     cfg.controller.update(deformation_start_step=500, multistep_start_step=1000)
     live = run_closed_loop(cfg, 'lockstep', int(os.environ['ROS_DOMAIN_ID']), progress=False)
     offline = run_experiment(cfg, keep_series=False)

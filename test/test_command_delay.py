@@ -1,0 +1,116 @@
+"""Command latency: the plant model of it, its online estimate, and the delay-aware forecast."""
+import numpy as np
+import pytest
+
+from rfpt_controller.controller import RfptController
+from rfpt_controller.delay import CommandDelayEstimator
+from rfpt_controller.paramspec import ParamError
+from rfpt_sim.experiment import ExperimentConfig, run_experiment
+from rfpt_sim.params import PLANT_PARAMS
+from rfpt_sim.plant import GearMotorPlant
+
+
+def test_estimator_recovers_the_fraction_of_a_mixed_echo():
+    rng = np.random.default_rng(3)
+    est = CommandDelayEstimator(forgetting=0.999)
+    q = rng.uniform(-200, 200, size=3000)
+    for k in range(2, q.size):
+        # the interval that just ended ran on Q_{k-2} for 37 % of it, then on Q_{k-1}
+        applied = 0.37 * q[k - 2] + 0.63 * q[k - 1]
+        f = est.update(q[k - 2], q[k - 1], applied)
+    assert f == pytest.approx(0.37, abs=0.005)
+
+
+def test_estimator_reads_integer_rounding_as_no_delay():
+    rng = np.random.default_rng(4)
+    est = CommandDelayEstimator()
+    q = rng.uniform(-255, 255, size=2000)
+    for k in range(2, q.size):
+        assert est.update(q[k - 2], q[k - 1], float(np.round(q[k - 1]))) == 0.0
+
+
+def test_estimator_clips_ignores_non_finite_and_resets():
+    est = CommandDelayEstimator(forgetting=0.99, initial=0.25)
+    assert est.fraction == 0.25                       # not enough excitation yet
+    for _ in range(50):
+        est.update(0.0, 100.0, -50.0)                 # "more than a whole interval late"
+    assert est.fraction == 1.0
+    assert est.update(float('nan'), 1.0, 1.0) == 1.0  # ignored
+    est.reset()
+    assert est.fraction == 0.25
+    with pytest.raises(ValueError):
+        CommandDelayEstimator(forgetting=1.0)
+
+
+def test_plant_latency_applies_the_command_late():
+    p = dict(PLANT_PARAMS.defaults(), command_latency_s=1.3e-3)   # one period + 30 %
+    plant = GearMotorPlant(p)
+    cmds = [50.0, 100.0, 150.0, 200.0, 250.0]
+    applied = []
+    for c in cmds:
+        plant.step(c)
+        applied.append(plant.applied_pwm)
+    # interval k runs on Q_{k-2} for 30 %, then on Q_{k-1}; nothing was commanded before the start
+    expected = [0.0, 0.7 * 50, 0.3 * 50 + 0.7 * 100, 0.3 * 100 + 0.7 * 150, 0.3 * 150 + 0.7 * 200]
+    assert applied == pytest.approx(expected)
+    plant.reset()
+    plant.step(80.0)
+    assert plant.applied_pwm == 0.0                   # history cleared by reset
+
+
+def test_zero_latency_plant_and_zero_estimate_reproduce_the_paper_loop():
+    base = run_experiment(ExperimentConfig(seconds=14.0), keep_series=True)
+    off = run_experiment(ExperimentConfig(seconds=14.0, controller=dict(
+        ExperimentConfig().controller, command_delay_estimate=False)), keep_series=True)
+    # the echo equals the command up to rounding: the estimate stays exactly 0, results bit-identical
+    assert np.array_equal(base['series']['command_pwm'], off['series']['command_pwm'])
+
+
+def _run(latency_s, **ctrl):
+    cfg = ExperimentConfig(seconds=20.0)
+    cfg.controller.update(ctrl)
+    cfg.plant['command_latency_s'] = latency_s
+    return run_experiment(cfg, keep_series=False)
+
+
+def test_delay_aware_forecast_recovers_most_of_the_latency_loss():
+    lockstep = _run(0.0)
+    plain = _run(6e-4, command_delay_estimate=False)
+    aware = _run(6e-4)
+    # measured (20 s, s = 3, rad): lockstep 0.00698, plain 0.0129, delay-aware 0.00833
+    assert plain['e_max'] > 1.6 * lockstep['e_max']
+    assert aware['e_max'] < 0.75 * plain['e_max']
+    assert aware['e_max'] < 1.5 * lockstep['e_max']
+    assert aware['mu_e'] < 0.7 * plain['mu_e']
+
+
+def test_estimated_fraction_matches_the_plant_latency():
+    ctrl = RfptController()
+    plant = GearMotorPlant(dict(PLANT_PARAMS.defaults(), command_latency_s=4e-4))
+    for k in range(6000):
+        plant.step(ctrl.step(k * 1e-3, plant.measured_position_rad(), plant.applied_pwm))
+    assert ctrl.delay.fraction == pytest.approx(0.4, abs=0.03)
+    assert ctrl.internal_values()[ctrl.internal_labels().index('command_delay_fraction')] == ctrl.delay.fraction
+
+
+def test_two_step_horizon_handles_a_whole_period_of_latency():
+    # a plant that applies commands at its next tick (the Teensy firmware): f = 1
+    plain = _run(1e-3, command_delay_estimate=False)
+    two = _run(1e-3, forecast_horizon_steps=2)
+    # measured (20 s, s = 3, rad): one-step without the model 0.0194, two-step 0.0077 (lockstep 0.00698)
+    assert two['e_max'] < 0.5 * plain['e_max']
+    assert two['e_max'] < 0.012
+
+
+def test_delay_parameters_are_validated_and_retunable():
+    ctrl = RfptController({'command_delay_estimate': False, 'command_delay_fraction': 0.3})
+    assert ctrl.delay.fraction == 0.3
+    ctrl.set_params({'command_delay_fraction': 0.5})
+    assert ctrl.delay.fraction == 0.5
+    with pytest.raises(ParamError, match='command_delay_fraction'):
+        ctrl.set_params({'command_delay_fraction': 1.5})
+    with pytest.raises(ParamError, match='forecast_horizon_steps'):
+        ctrl.set_params({'forecast_horizon_steps': 3})
+    assert ctrl.delay.fraction == 0.5 and ctrl.params['forecast_horizon_steps'] == 1
+    ctrl.set_params({'command_delay_estimate': True})   # estimating from the fixed value
+    assert ctrl.delay.fraction == 0.5
