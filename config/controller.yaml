@@ -65,3 +65,5 @@ controller:
     publish_internals: true
     # Joint name in joint_states and command messages; any string
     joint_name: 'motor'
+    # Write per-step wall-clock times (joint state in, command out) to this .npz at exit, for the latency breakdown (rfpt-run --trace); empty: off; any string (read-only)
+    loop_trace_file: ''

@@ -69,3 +69,5 @@ sim:
     joint_name: 'motor'
     # Write a JSON summary (steps, misses, latency) here at exit; empty: none; any string (read-only)
     summary_file: ''
+    # Write per-step wall-clock times (joint state out, command in) to this .npz at exit, for the latency breakdown (rfpt-run --trace); empty: off; any string (read-only)
+    loop_trace_file: ''

@@ -29,6 +29,7 @@ from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fie
 
 from .controller import STATUS_BAD_MEASUREMENT, RfptController
 from .fast_loop_node import DirectSubscription, run_loop_node
+from .looptrace import LoopTrace
 from .node_params import ValidatedParams, declare_tables, handle_help
 from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
@@ -61,6 +62,8 @@ class ControllerNode(Node):
         self._names = [self.joint_name]
         self.publish_internals = values['publish_internals']
         self.timeout_s = values['joint_state_timeout_s']
+        self.trace = LoopTrace(values['loop_trace_file'], {'step': ('stamp_ns', 'received_ns', 'sent_ns')})
+        self._received_ns = 0
 
         self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_PUB_QOS)
         self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
@@ -97,10 +100,12 @@ class ControllerNode(Node):
         clock = time.perf_counter
         timing = self.timing
         last = None
+        wall_ns = time.time_ns
         while rclpy.ok():
             data = take(0.05)
             if data is None:
                 continue
+            self._received_ns = wall_ns()
             t0 = clock()
             try:
                 msg = decode_joint_state(data)
@@ -151,6 +156,7 @@ class ControllerNode(Node):
         sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
         self._cmd_bytes = encode_joint_state_fields(sec, nsec, '', self._names, _EMPTY, _EMPTY, [pwm])
         self.command_pub.publish(self._cmd_bytes)
+        self.trace.add('step', stamp_ns, self._received_ns, time.time_ns())
         self.counts['steps'] += 1
         if self.publish_internals:
             self.reference_pub.publish(encode_joint_state_fields(
@@ -249,7 +255,12 @@ def main(args=None):
     if handle_help(args, 'rfpt-controller', __doc__, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
         return 0
     return run_loop_node(ControllerNode, 'rfpt-controller', args, loop_subs=('joint_state_sub',),
-                         on_exit=lambda n: print(f'controller stopped: {n.counts}, {n.timing}', flush=True))
+                         on_exit=_on_exit)
+
+
+def _on_exit(node: ControllerNode) -> None:
+    node.trace.save()
+    print(f'controller stopped: {node.counts}, {node.timing}', flush=True)
 
 
 if __name__ == '__main__':

@@ -92,4 +92,6 @@ CONTROLLER_NODE_PARAMS = ParamTable('Controller node wiring (rfpt_controller.con
     P('diagnostics_period_s', float, 0.5, 's', 'Period of /diagnostics', min=0.01, max=60.0),
     P('publish_internals', bool, True, '', 'Publish reference and labelled internals each step'),
     P('joint_name', str, 'motor', '', 'Joint name in joint_states and command messages'),
+    P('loop_trace_file', str, '', '', 'Write per-step wall-clock times (joint state in, command out) to this '
+      '.npz at exit, for the latency breakdown (rfpt-run --trace); empty: off', read_only=True),
 ])

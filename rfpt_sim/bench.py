@@ -8,7 +8,9 @@ Every figure is measured in this run, next to a peer measured the same way in th
 (b) the offline 40 s experiment as a real-time factor;
 (c) the lockstep ROS loop (controller + simulator processes over DDS) as a real-time factor;
 (d) the realtime 1 kHz loop: latency p50/p99/max and deadline misses;
-(e) the recorder: messages/s and drops at 3 topics x 1 kHz (when the recorder is available).
+(e) the recorder: messages/s and drops at 3 topics x 1 kHz (when the recorder is available);
+(f) the same controller step back to back (peer) and once per millisecond after a sleep, as the
+    1 kHz loop runs it: what waking up costs on this machine (docs/TIMING.md).
 """
 from __future__ import annotations
 
@@ -99,6 +101,33 @@ def bench_controller_step(n: int = 20000, warmup: int = 500) -> dict:
     return out
 
 
+def bench_cold_step(n: int = 3000, sleep_s: float = 7e-4) -> dict:
+    """(f) µs per controller (and plant) step: back to back vs after a ``sleep_s`` sleep each."""
+    from rfpt_controller.controller import RfptController
+    from rfpt_sim.plant import GearMotorPlant
+
+    clock = time.perf_counter_ns
+    out = {}
+    for key, pause in (('hot', 0.0), ('after_sleep', sleep_s), ('hot_again', 0.0)):
+        ctrl = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0})
+        plant = GearMotorPlant({'spring_enabled': True})
+        tc, tp = [], []
+        for k in range(n):
+            if pause:
+                time.sleep(pause)
+            t0 = clock()
+            pwm = ctrl.step(k * 1e-3, plant.measured_position_rad(), plant.applied_pwm)
+            t1 = clock()
+            plant.step(pwm)
+            tc.append(t1 - t0)
+            tp.append(clock() - t1)
+        out[f'step_{key}_us'] = _percentiles(tc[200:])
+        out[f'plant_{key}_us'] = _percentiles(tp[200:])
+    hot = min(out['step_hot_us']['p50'], out['step_hot_again_us']['p50'])
+    out['ratio_after_sleep_vs_hot'] = out['step_after_sleep_us']['p50'] / hot
+    return {'cold_step': out}
+
+
 def bench_offline(seconds: float = 40.0) -> dict:
     """(b) the offline experiment (spring, s = 3) as a real-time factor, with the plant alone as peer."""
     from rfpt_sim.experiment import ExperimentConfig, run_experiment
@@ -182,14 +211,14 @@ def main(args=None) -> int:
     """Entry point of ``rfpt-bench``."""
     ap = argparse.ArgumentParser(prog='rfpt-bench', description=__doc__.splitlines()[0])
     ap.add_argument('--json', action='store_true', help='print one JSON object')
-    ap.add_argument('--only', choices=('step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder'),
+    ap.add_argument('--only', choices=('step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder', 'cold'),
                     action='append',
                     help='run only these parts (repeatable)')
     ap.add_argument('--lockstep-seconds', type=float, default=20.0)
     ap.add_argument('--realtime-seconds', type=float, default=60.0)
     ap.add_argument('--domain-id', type=int, default=77)
     ns = ap.parse_args(args)
-    parts = ns.only or ['step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder']
+    parts = ns.only or ['step', 'offline', 'executors', 'lockstep', 'realtime', 'recorder', 'cold']
     out = {'machine': machine_info()}
     log = (lambda m: print(m, file=sys.stderr, flush=True)) if ns.json else print
     if 'step' in parts:
@@ -218,6 +247,9 @@ def main(args=None) -> int:
         else:
             log('[bench] (e) recorder at 3 topics x 1 kHz ...')
             out['recorder'] = bench_recorder(ns.domain_id)
+    if 'cold' in parts:
+        log('[bench] (f) controller step back to back vs once per ms after a sleep ...')
+        out.update(bench_cold_step())
     if ns.json:
         print(json.dumps(out), flush=True)
         return 0

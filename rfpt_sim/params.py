@@ -87,6 +87,8 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
     P('joint_name', str, 'motor', '', 'Joint name in joint_states', read_only=True),
     P('summary_file', str, '', '', 'Write a JSON summary (steps, misses, latency) here at exit; empty: none',
       read_only=True),
+    P('loop_trace_file', str, '', '', 'Write per-step wall-clock times (joint state out, command in) to this '
+      '.npz at exit, for the latency breakdown (rfpt-run --trace); empty: off', read_only=True),
 ])
 
 

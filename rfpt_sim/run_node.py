@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -30,12 +31,16 @@ from .params import PLANT_PARAMS, SIM_NODE_PARAMS
 DEFAULT_DOMAIN_ID = 42
 
 
-def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1) -> str:
+def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1, trace_dir: str | None = None) -> str:
     """One ROS parameter file with the resolved controller and sim sections."""
     sim_node = dict(SIM_NODE_PARAMS.defaults(), mode=mode, duration_s=cfg.seconds, summary_file=summary_file,
                     wait_for_subscribers=subscribers)
+    ctrl_values = CONTROLLER_NODE_PARAMS.defaults()
+    if trace_dir:
+        sim_node['loop_trace_file'] = os.path.join(trace_dir, 'sim-trace.npz')
+        ctrl_values['loop_trace_file'] = os.path.join(trace_dir, 'controller-trace.npz')
     ctrl = to_ros_params_yaml('controller', CONTROLLER_PARAMS, cfg.controller)
-    ctrl_node = to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS).split('  ros__parameters:\n', 1)[1]
+    ctrl_node = to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, ctrl_values).split('  ros__parameters:\n', 1)[1]
     sim = to_ros_params_yaml('sim', PLANT_PARAMS, cfg.plant)
     sim_extra = to_ros_params_yaml('x', SIM_NODE_PARAMS, sim_node).split('  ros__parameters:\n', 1)[1]
     return ctrl + ctrl_node + sim + sim_extra
@@ -74,6 +79,7 @@ class InternalsCollector:
         self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', qos, raw=True)
         self.stamps: list[int] = []
         self.errors: list[float] = []
+        self._last = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='collector', daemon=True)
         self._thread.start()
@@ -91,6 +97,7 @@ class InternalsCollector:
             data = take(0.05)
             if data is None:
                 continue
+            self._last = data
             if len(data) != size:
                 msg = decode_joint_state(data)
                 i = list(msg.name).index('e_rad')
@@ -109,6 +116,16 @@ class InternalsCollector:
     def count(self) -> int:
         """Messages received so far."""
         return len(self.stamps)
+
+    def last_value(self, label: str) -> float | None:
+        """The labelled internal of the newest message (None if none arrived or no such label)."""
+        from rfpt_record.cdr import decode_joint_state
+
+        if self._last is None:
+            return None
+        msg = decode_joint_state(self._last)
+        names = list(msg.name)
+        return float(msg.position[names.index(label)]) if label in names else None
 
     def close(self) -> None:
         """Stop the thread and the private rclpy context."""
@@ -132,11 +149,14 @@ def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None
 
 def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
                     timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None,
-                    plant: str = 'sim', port: str | None = None) -> dict:
+                    plant: str = 'sim', port: str | None = None, trace: bool = False) -> dict:
     """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
 
     With ``record`` a recorder process (``rfpt-record``) writes every testbench topic to that MCAP
     file, with the run's parameters as metadata; its counts are returned under ``recording``.
+
+    ``trace`` (sim, realtime): the nodes time-stamp every step and the result gets
+    ``latency_breakdown_us``, the command latency split into its legs (docs/TIMING.md).
 
     ``plant``: ``'sim'`` (the simulator node), ``'emulator'`` (the firmware core on a
     pseudo-terminal driving the same plant, behind the serial bridge) or ``'serial'`` (the real
@@ -160,12 +180,19 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     if timeout_s is None:
         timeout_s = 60.0 + (4.0 if mode == 'lockstep' else 2.0) * cfg.seconds
     tmp = tempfile.mkdtemp(prefix='rfpt-run-')
+    # on failure the directory stays: the error message points at the node logs in it
+    out = _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace) -> dict:
     logs = log_dir or tmp
     os.makedirs(logs, exist_ok=True)
     summary_file = os.path.join(tmp, 'sim-summary.json')
     params = os.path.join(tmp, 'params.yaml')
     with open(params, 'w', encoding='utf-8') as fh:
-        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1))
+        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1, tmp if trace else None))
     py = sys.executable
     collector = InternalsCollector(reliable=False)
     ctrl = sim = rec = emu = None
@@ -249,6 +276,8 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
         collector.close()
         ctrl_log.close()
         sim_log.close()
+    # the controller's final estimate of when its commands act (docs/TIMING.md)
+    final_delay = collector.last_value('command_delay_fraction')
     stamps = np.asarray(collector.stamps, dtype=np.int64)
     errors = np.asarray(collector.errors, dtype=float)
     order = np.argsort(stamps, kind='stable')
@@ -267,7 +296,8 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     out.update({'window_s': list(window), 'steps_run': sim_summary['steps'], 'wall_s': wall, 'plant': plant,
                 'loop_wall_s': loop_wall, 'realtime_factor': cfg.seconds / loop_wall, 'steps': cfg.controller['steps'],
                 'spring': cfg.plant['spring_enabled'], 'mode': mode, 'controller_steps_received': int(stamps.size),
-                'missing_internals': int(max(n - stamps.size, 0)), 'domain_id': int(env['ROS_DOMAIN_ID'])})
+                'missing_internals': int(max(n - stamps.size, 0)), 'domain_id': int(env['ROS_DOMAIN_ID']),
+                'command_delay_fraction': final_delay})
     if plant != 'sim':
         out.update({k: sim_summary[k] for k in ('deadline_misses', 'miss_ratio', 'latency_us', 'link', 'board')})
     elif mode == 'realtime':
@@ -278,6 +308,11 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
                     'command_timeouts': sim_summary['command_timeouts']})
     else:
         out['lockstep_retries'] = sim_summary['retries']
+    if trace and plant == 'sim' and mode == 'realtime':
+        from rfpt_controller.looptrace import loop_breakdown
+
+        with np.load(os.path.join(tmp, 'sim-trace.npz')) as ps, np.load(os.path.join(tmp, 'controller-trace.npz')) as cs:
+            out['latency_breakdown_us'] = loop_breakdown(dict(ps), dict(cs))
     if record:
         if rec.returncode != 0 or not os.path.exists(rec_summary_file):
             raise RuntimeError(f'recorder failed (exit {rec.returncode}); see {os.path.join(logs, "recorder.log")}')
@@ -344,6 +379,9 @@ def main(args=None) -> int:
     ap.add_argument('--record', metavar='FILE.mcap', help='record every testbench topic to this MCAP file')
     ap.add_argument('--report', action='store_true',
                     help='with --record: write the report (indices + figures) next to the recording')
+    ap.add_argument('--trace', action='store_true',
+                    help='realtime sim: time-stamp every step in both nodes and print the command latency '
+                         'split into its legs (docs/TIMING.md)')
     ns = ap.parse_args(args)
     try:
         cfg = config_from_args(ns)
@@ -357,7 +395,7 @@ def main(args=None) -> int:
             d = os.path.dirname(os.path.abspath(ns.record))
             os.makedirs(d, exist_ok=True)
         res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
-                              record=ns.record, plant=ns.plant, port=ns.port)
+                              record=ns.record, plant=ns.plant, port=ns.port, trace=ns.trace)
     except (RuntimeError, ValueError) as exc:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 1
@@ -380,6 +418,9 @@ def main(args=None) -> int:
             lat = res['latency_us']
             line += (f"\n  {res['plant']}: deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), "
                      f"latency p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+        if res.get('latency_breakdown_us'):
+            line += '\n  latency legs p50/p99 [us]: ' + ', '.join(
+                f"{k} {v['p50']:.0f}/{v['p99']:.0f}" for k, v in res['latency_breakdown_us'].items())
         if res.get('link'):
             lk = res['link']
             line += '\n  link: ' + ', '.join(f'{k} {v}' for k, v in lk.items() if 'error' in k or k.startswith('gap'))

@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_PUB_QOS, LOOP_QOS, stamp_to_ns
 from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
+from rfpt_controller.looptrace import LoopTrace
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
 from rfpt_controller.node_params import ValidatedParams, declare_tables, handle_help
 
@@ -77,6 +78,9 @@ class SimNode(Node):
         self.start_timeout_s = values['start_timeout_s']
         self.wait_for_subscribers = values['wait_for_subscribers']
         self.summary_file = values['summary_file']
+        self._wall_offset_ns = 0  # realtime: wall time of a tick = its stamp + this
+        self.trace = LoopTrace(values['loop_trace_file'], {'tick': ('stamp_ns', 'due_ns', 'published_ns'),
+                                                           'command': ('stamp_ns', 'arrival_ns')})
         self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_PUB_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.mode == 'lockstep' else None
@@ -104,6 +108,7 @@ class SimNode(Node):
     def _publish_state(self, stamp_ns: int) -> None:
         plant = self.plant
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        self.trace.add('tick', stamp_ns, stamp_ns + self._wall_offset_ns, time.time_ns())
         self.js_pub.publish(encode_joint_state_fields(sec, nsec, '', self._names, [plant.measured_position_rad()],
                                                       (), [plant.applied_pwm]))
         self._last_pub = time.monotonic()
@@ -130,6 +135,7 @@ class SimNode(Node):
             return
         self.failed = reason
         summary = self.summary()
+        self.trace.save()
         if self.summary_file:
             with open(self.summary_file, 'w', encoding='utf-8') as fh:
                 json.dump(summary, fh)
@@ -152,6 +158,7 @@ class SimNode(Node):
         now_ns = time.time_ns()
         stamp_ns = stamp_to_ns(msg.header.stamp)
         self.stats['commands_received'] += 1
+        self.trace.add('command', stamp_ns, now_ns)
         pwm = float(msg.effort[0]) if len(msg.effort) else math.nan
         if not math.isfinite(pwm):
             self.stats['bad_commands'] += 1
@@ -235,14 +242,23 @@ class SimNode(Node):
         _reduce_timer_slack()
         dt_ns = self.dt_ns
         plant = self.plant
-        lead_ns = 20 * dt_ns
-        start_mono = time.monotonic_ns() + lead_ns
-        start_ns = time.time_ns() + lead_ns
-        k = 0
+        mono = time.monotonic_ns
+        # Tick 0, the initial state, goes out before the clock starts: the first write of a new DDS
+        # writer sometimes blocks (measured here: ~180 ms in about one run in six), which would
+        # otherwise start the run with a burst of ~180 late ticks. The clock starts when it returned;
+        # stamps stay on the δt grid from tick 0, so wall time = stamp + offset.
+        self.k = 0
+        stamp0_ns = time.time_ns()
+        self._publish_state(stamp0_ns)
+        start_mono = mono()
+        offset_ns = self._wall_offset_ns = time.time_ns() - stamp0_ns
+        if offset_ns > dt_ns:
+            self.get_logger().warning(f'first joint state took {offset_ns / 1e6:.1f} ms to publish; '
+                                      'the 1 kHz clock starts after it')
+        k = 1
         held = 0.0
         held_stamp = -1
         sleep = time.sleep
-        mono = time.monotonic_ns
         stats = self.stats
         while not self.done.is_set() and rclpy.ok():
             deadline = start_mono + k * dt_ns
@@ -251,32 +267,31 @@ class SimNode(Node):
                 sleep(wait * 1e-9)
             if mono() - deadline > dt_ns:
                 stats['deadline_misses'] += 1
-            stamp_ns = start_ns + k * dt_ns
-            if k > 0:
-                prev_stamp = stamp_ns - dt_ns
-                with self._lock:
-                    pwm, cstamp, arrival = self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns
-                if cstamp != held_stamp and cstamp >= 0:
-                    # a new command: it acted from its arrival (clipped to this interval)
-                    self.latencies_ns.append(arrival - cstamp)
-                    frac = (arrival - prev_stamp) / dt_ns
-                    before = held
-                    held, held_stamp = pwm, cstamp
-                    if cstamp != prev_stamp:
-                        stats['late_commands'] += 1
-                else:
-                    frac, before = 0.0, held
-                    stats['missing_commands'] += 1
-                if held_stamp < 0 or stamp_ns - held_stamp > self.timeout_ns:
-                    if held_stamp >= 0 or k * dt_ns > self.timeout_ns:
-                        stats['command_timeouts'] += 1
-                    held = before = 0.0
-                self._apply_pending()
-                plant.step_switching(before, held, frac)
-                stats['steps'] += 1
-                if self.n_steps >= 0 and k >= self.n_steps:
-                    self._finish()
-                    return
+            stamp_ns = stamp0_ns + k * dt_ns
+            prev_wall_ns = stamp_ns - dt_ns + offset_ns   # wall time of tick k-1
+            with self._lock:
+                pwm, cstamp, arrival = self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns
+            if cstamp != held_stamp and cstamp >= 0:
+                # a new command: it acted from its arrival (clipped to this interval)
+                self.latencies_ns.append(arrival - (cstamp + offset_ns))
+                frac = (arrival - prev_wall_ns) / dt_ns
+                before = held
+                held, held_stamp = pwm, cstamp
+                if cstamp != stamp_ns - dt_ns:
+                    stats['late_commands'] += 1
+            else:
+                frac, before = 0.0, held
+                stats['missing_commands'] += 1
+            if held_stamp < 0 or stamp_ns - held_stamp > self.timeout_ns:
+                if held_stamp >= 0 or k * dt_ns > self.timeout_ns:
+                    stats['command_timeouts'] += 1
+                held = before = 0.0
+            self._apply_pending()
+            plant.step_switching(before, held, frac)
+            stats['steps'] += 1
+            if self.n_steps >= 0 and k >= self.n_steps:
+                self._finish()
+                return
             self.k = k
             self._publish_state(stamp_ns)
             k += 1

@@ -38,6 +38,13 @@ def test_bench_step_reports_peers():
     assert res['ratio_controller_vs_padasip'] > 0
 
 
+def test_bench_cold_step_reports_both_regimes():
+    res = bench.bench_cold_step(n=300, sleep_s=2e-4)['cold_step']
+    for key in ('step_hot_us', 'step_after_sleep_us', 'plant_after_sleep_us'):
+        assert res[key]['p50'] > 0
+    assert res['ratio_after_sleep_vs_hot'] > 0
+
+
 def test_textbook_rls_peer_is_a_correct_rls():
     import numpy as np
 

@@ -1,0 +1,113 @@
+"""Wall-clock timestamps of the 1 kHz loop per step, for the latency breakdown of docs/TIMING.md.
+
+Plain Python + numpy. The plant side records when each joint state left and when each command
+arrived, the controller when each joint state arrived and when its command left; all on
+``time.time_ns()`` of the same host, joined on the joint-state stamp by :func:`loop_breakdown`.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+#: At 1 kHz: ten minutes of loop, ~14 MB per table in memory; later steps are not traced.
+MAX_ROWS = 600_000
+
+
+class LoopTrace:
+    """Rows of integer timestamps in named tables, written as one ``.npz`` by :meth:`save`.
+
+    Parameters
+    ----------
+    path : str
+        Output file; ``''`` disables tracing (:meth:`add` is then a no-op).
+    tables : mapping of str to sequence of str
+        Table name → column names (units in the names, e.g. ``stamp_ns``).
+    max_rows : int
+        Rows kept per table (the rest are counted in ``<table>_dropped``).
+    """
+
+    def __init__(self, path: str, tables: Mapping[str, Sequence[str]], max_rows: int = MAX_ROWS):
+        self.path = path
+        self.enabled = bool(path)
+        self.columns = {name: tuple(cols) for name, cols in tables.items()}
+        self.max_rows = int(max_rows)
+        self.reset()
+
+    def reset(self) -> None:
+        """Drop all rows."""
+        self._rows = {name: [] for name in self.columns}
+        self._dropped = {name: 0 for name in self.columns}
+
+    def add(self, table: str, *values: int) -> None:
+        """Append one row to ``table`` (values in column order)."""
+        if not self.enabled:
+            return
+        rows = self._rows[table]
+        if len(rows) < self.max_rows:
+            rows.append(values)
+        else:
+            self._dropped[table] += 1
+
+    def arrays(self) -> dict:
+        """``{'<table>_<column>': int64 array}`` plus ``<table>_dropped`` counts."""
+        out = {}
+        for name, cols in self.columns.items():
+            a = np.asarray(self._rows[name], dtype=np.int64).reshape(-1, len(cols))
+            for i, col in enumerate(cols):
+                out[f'{name}_{col}'] = a[:, i]
+            out[f'{name}_dropped'] = np.int64(self._dropped[name])
+        return out
+
+    def save(self) -> str | None:
+        """Write the ``.npz`` (if enabled); returns the path."""
+        if not self.enabled:
+            return None
+        np.savez(self.path, **self.arrays())
+        return self.path
+
+
+def _stats_us(delta_ns: np.ndarray) -> dict:
+    if delta_ns.size == 0:
+        return {'p50': float('nan'), 'p99': float('nan'), 'max': float('nan'), 'count': 0}
+    a = delta_ns / 1e3
+    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max()),
+            'count': int(a.size)}
+
+
+def loop_breakdown(plant: Mapping[str, np.ndarray], controller: Mapping[str, np.ndarray]) -> dict:
+    """Split the command latency (joint-state stamp → command arrival) into its four legs [µs].
+
+    ``plant`` has ``tick_stamp_ns``, ``tick_due_ns`` (wall time the tick was due),
+    ``tick_published_ns`` (just before the joint state is published), ``command_stamp_ns``,
+    ``command_arrival_ns``; ``controller`` has
+    ``step_stamp_ns``, ``step_received_ns``, ``step_sent_ns`` (just after the command publish
+    returned). Returns percentiles of
+
+    - ``plant_tick_to_publish``: the plant thread's wake-up lag and the integration,
+    - ``publish_to_controller``: publish, DDS delivery and the controller thread's wake-up,
+    - ``controller_compute_and_publish``: decode, the control step, encode, publish,
+    - ``controller_to_plant``: DDS delivery and the plant side's wake-up,
+    - ``total``: stamp → command arrival,
+
+    over the steps present in both traces (first command per stamp).
+    """
+    ts, tp = np.asarray(plant['tick_stamp_ns']), np.asarray(plant['tick_published_ns'])
+    due = np.asarray(plant['tick_due_ns'])
+    cs, ca = np.asarray(plant['command_stamp_ns']), np.asarray(plant['command_arrival_ns'])
+    ss, sr, st = (np.asarray(controller[k]) for k in ('step_stamp_ns', 'step_received_ns', 'step_sent_ns'))
+    # first occurrence per stamp (retries and duplicates repeat a stamp)
+    _, i_t = np.unique(ts, return_index=True)
+    _, i_c = np.unique(cs, return_index=True)
+    _, i_s = np.unique(ss, return_index=True)
+    common, a, b = np.intersect1d(ts[i_t], ss[i_s], return_indices=True)
+    common2, c, d = np.intersect1d(common, cs[i_c], return_indices=True)
+    pub = tp[i_t][a][c]
+    due = due[i_t][a][c]
+    rec, sent = sr[i_s][b][c], st[i_s][b][c]
+    arr = ca[i_c][d]
+    return {'plant_tick_to_publish': _stats_us(pub - due),
+            'publish_to_controller': _stats_us(rec - pub),
+            'controller_compute_and_publish': _stats_us(sent - rec),
+            'controller_to_plant': _stats_us(arr - sent),
+            'total': _stats_us(arr - due)}

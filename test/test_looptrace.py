@@ -1,0 +1,61 @@
+"""Loop trace: per-step timestamps and the latency breakdown (unit), and over DDS (integration)."""
+import os
+
+import numpy as np
+import pytest
+
+from rfpt_controller.looptrace import LoopTrace, loop_breakdown
+
+
+def test_disabled_trace_records_nothing(tmp_path):
+    tr = LoopTrace('', {'step': ('stamp_ns', 'received_ns')})
+    tr.add('step', 1, 2)
+    assert tr.save() is None
+    assert tr.arrays()['step_stamp_ns'].size == 0
+
+
+def test_trace_round_trip_and_row_cap(tmp_path):
+    path = str(tmp_path / 'trace.npz')
+    tr = LoopTrace(path, {'tick': ('stamp_ns', 'due_ns', 'published_ns')}, max_rows=3)
+    for k in range(5):
+        tr.add('tick', k, k + 10, k + 20)
+    assert tr.save() == path
+    with np.load(path) as d:
+        assert d['tick_stamp_ns'].tolist() == [0, 1, 2]
+        assert d['tick_published_ns'].tolist() == [20, 21, 22]
+        assert int(d['tick_dropped']) == 2
+
+
+def test_breakdown_joins_on_stamps_and_splits_exactly():
+    # three ticks; tick 2's command never arrived; tick 1 was re-published (retry) and answered twice
+    plant = {'tick_stamp_ns': [0, 1000, 1000, 2000], 'tick_due_ns': [5, 1005, 1005, 2005],
+             'tick_published_ns': [15, 1025, 1900, 2010],
+             'command_stamp_ns': [0, 1000, 1000], 'command_arrival_ns': [400, 1600, 2100]}
+    ctrl = {'step_stamp_ns': [0, 1000, 1000, 2000], 'step_received_ns': [100, 1200, 1950, 2100],
+            'step_sent_ns': [300, 1500, 1960, 2300]}
+    b = loop_breakdown(plant, ctrl)
+    assert b['total']['count'] == 2
+    # step 0: 10 + 85 + 200 + 100 = 395; step 1 (first of each): 20 + 175 + 300 + 100 = 595
+    assert b['plant_tick_to_publish']['max'] == pytest.approx(0.020)
+    assert b['publish_to_controller']['max'] == pytest.approx(0.175)
+    assert b['controller_compute_and_publish']['max'] == pytest.approx(0.300)
+    assert b['controller_to_plant']['max'] == pytest.approx(0.100)
+    assert b['total']['max'] == pytest.approx(0.595)
+    assert b['total']['p50'] == pytest.approx((0.395 + 0.595) / 2)
+
+
+@pytest.mark.timeout(120)
+def test_realtime_run_reports_the_latency_legs():
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_sim.run_node import run_closed_loop
+
+    res = run_closed_loop(ExperimentConfig(seconds=1.5), 'realtime', int(os.environ['ROS_DOMAIN_ID']),
+                          progress=False, trace=True)
+    legs = res['latency_breakdown_us']
+    assert set(legs) == {'plant_tick_to_publish', 'publish_to_controller', 'controller_compute_and_publish',
+                         'controller_to_plant', 'total'}
+    assert legs['total']['count'] > 1000
+    for leg in ('plant_tick_to_publish', 'publish_to_controller', 'controller_compute_and_publish'):
+        assert 0.0 <= legs[leg]['p50'] < legs['total']['p50']
+    # the same events as the sim's own latency statistics
+    assert legs['total']['p50'] == pytest.approx(res['latency_us']['p50'], rel=0.2)
