@@ -7,7 +7,8 @@ Topics (DESIGN.md §4; relative names, so they can be namespaced or remapped):
 - ``rfpt/command`` (sensor_msgs/JointState, out): effort = [pwm], header.stamp = the stamp of the
   joint state it answers. Best effort, depth 1.
 - ``rfpt/reference`` and ``rfpt/internals`` (sensor_msgs/JointState, out): labelled values,
-  name[i] = label, position[i] = value. Reliable, deep history (recording).
+  name[i] = label, position[i] = value. Reliable, deep history (recording). Published
+  :data:`SIDE_DELAY_S` after the command, off its critical path.
 - ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, out).
 
 Services: ``~/enable`` (std_srvs/SetBool), ``~/reset`` (std_srvs/Trigger).
@@ -42,6 +43,10 @@ LOOP_PUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, 
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 REFERENCE_LABELS = ('q_N_rad', 'qd_N_rad_s', 'qdd_N_rad_s2')
+#: Reference and internals go out this long after the command (or before the next step's, if that
+#: comes first), so their delivery does not compete with the command's for the two CPUs. Measured
+#: (realtime, 20 s, 3 runs each): command latency p50 440-484 µs vs 465-566 µs published at once.
+SIDE_DELAY_S = 250e-6
 _EMPTY = ()
 
 
@@ -64,6 +69,8 @@ class ControllerNode(Node):
         self.timeout_s = values['joint_state_timeout_s']
         self.trace = LoopTrace(values['loop_trace_file'], {'step': ('stamp_ns', 'received_ns', 'sent_ns')})
         self._received_ns = 0
+        self._side = None         # reference + internals of the last step, not yet published
+        self.side_delay_s = SIDE_DELAY_S
 
         self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_PUB_QOS)
         self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
@@ -101,9 +108,12 @@ class ControllerNode(Node):
         timing = self.timing
         last = None
         wall_ns = time.time_ns
+        side_delay_s = self.side_delay_s
         while rclpy.ok():
-            data = take(0.05)
+            data = take(side_delay_s if self._side else 0.05)
             if data is None:
+                if self._side:
+                    self._publish_side()
                 continue
             self._received_ns = wall_ns()
             t0 = clock()
@@ -159,10 +169,11 @@ class ControllerNode(Node):
         self.trace.add('step', stamp_ns, self._received_ns, time.time_ns())
         self.counts['steps'] += 1
         if self.publish_internals:
-            self.reference_pub.publish(encode_joint_state_fields(
-                sec, nsec, '', REFERENCE_LABELS, [core.q_n, core.qd_n, core.qdd_n], _EMPTY, _EMPTY))
-            self.internals_pub.publish(encode_joint_state_fields(
-                sec, nsec, '', self._int_labels, core.internal_values(), _EMPTY, _EMPTY))
+            if self._side:
+                self._publish_side()   # the previous step's, still pending: keep the order
+            self._side = (sec, nsec, self._int_labels, [core.q_n, core.qd_n, core.qdd_n], core.internal_values())
+            if not self.side_delay_s:
+                self._publish_side()
         if core.status != self._last_status:
             if core.status == STATUS_BAD_MEASUREMENT:
                 self.get_logger().error(f'bad measurement (q={q!r}, applied={applied!r}): commanding 0')
@@ -170,6 +181,13 @@ class ControllerNode(Node):
             self.diagnostics_callback()
         if core.status == STATUS_BAD_MEASUREMENT:
             self.counts['bad_samples'] += 1
+
+    def _publish_side(self) -> None:
+        """Publish the pending reference and internals (off the command's critical path)."""
+        sec, nsec, labels, ref, internals = self._side
+        self._side = None
+        self.reference_pub.publish(encode_joint_state_fields(sec, nsec, '', REFERENCE_LABELS, ref, _EMPTY, _EMPTY))
+        self.internals_pub.publish(encode_joint_state_fields(sec, nsec, '', labels, internals, _EMPTY, _EMPTY))
 
     def _apply_changes(self, changes: dict) -> None:
         core_changes = {k: v for k, v in changes.items() if k in CONTROLLER_PARAMS}
