@@ -34,6 +34,10 @@ sim:
     pwm_integer: true
     # Modelled time from the measurement until its command acts (offline runs and the lockstep sim; 0 = zero-order hold over the next interval, the paper). The realtime sim ignores it: there the latency is the real one [s]; float in [0.0, 0.1]
     command_latency_s: 0.0
+    # Standard deviation of a normal jitter on command_latency_s (each command drawn anew, clipped to >= 0; a command overtaken by a newer one is dropped, as on a plant side that keeps the newest). 0 = constant latency [s]; float in [0.0, 0.1]
+    command_latency_jitter_s: 0.0
+    # Seed of the latency jitter (runs are reproducible); int in [0, 2147483647]
+    command_latency_seed: 1
     # Spring load of eq 29 attached (with the coupling inertia θ_w); true or false
     spring_enabled: false
     # Spring constant D_s (eq 29) [N/m]; float in [0.0, 100000.0]

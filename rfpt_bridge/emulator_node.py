@@ -433,7 +433,7 @@ class BoardEmulator:
         params = PLANT_PARAMS.validate(dict(plant_params or {}))
         if abs(params['dt_s'] - TICK_US * 1e-6) > 1e-12:
             raise ParamError('dt_s', f"the emulated board ticks every {TICK_US} us; got {params['dt_s']}")
-        if params['command_latency_s'] != 0.0:
+        if params['command_latency_s'] != 0.0 or params['command_latency_jitter_s'] != 0.0:
             raise ParamError('command_latency_s', 'the emulated board applies commands at its ticks; the '
                              'latency is the real one of the link (use 0)')
         self.plant = GearMotorPlant(params)

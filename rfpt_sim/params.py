@@ -55,6 +55,11 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
     P('command_latency_s', float, 0.0, 's', 'Modelled time from the measurement until its command acts '
       '(offline runs and the lockstep sim; 0 = zero-order hold over the next interval, the paper). The '
       'realtime sim ignores it: there the latency is the real one', min=0.0, max=0.1),
+    P('command_latency_jitter_s', float, 0.0, 's', 'Standard deviation of a normal jitter on '
+      'command_latency_s (each command drawn anew, clipped to >= 0; a command overtaken by a newer one is '
+      'dropped, as on a plant side that keeps the newest). 0 = constant latency', min=0.0, max=0.1),
+    P('command_latency_seed', int, 1, '', 'Seed of the latency jitter (runs are reproducible)', min=0,
+      max=2**31 - 1),
     P('spring_enabled', bool, False, '', 'Spring load of eq 29 attached (with the coupling inertia θ_w)'),
     P('spring_stiffness_n_per_m', float, 300.0, 'N/m', 'Spring constant D_s (eq 29)', min=0.0, max=1e5),
     P('spring_lever_m', float, 0.03, 'm', 'Lever length l_e (eq 29)', min=0.0, max=1.0, exclusive_min=True),

@@ -111,6 +111,15 @@ class GearMotorPlant:
         self._count_offset = math.floor(self.q_rad / self._rad_per_count + 1e-9)
         self._cmd_history = []
         self._configure()
+        self._reset_jitter()
+
+    def _reset_jitter(self) -> None:
+        import random
+
+        self._rng = random.Random(self.params['command_latency_seed'])
+        self._pending = []      # (arrival time [s], sequence number, pwm) of commands in flight
+        self._seq_sent = 0
+        self._held = (0, 0.0)   # (sequence number, pwm) of the command in force
 
     def _configure(self) -> None:
         p = self.params
@@ -126,6 +135,9 @@ class GearMotorPlant:
             self._latency_frac = 0.0
         if not hasattr(self, '_cmd_history'):
             self._cmd_history = []
+        self._jitter_s = p['command_latency_jitter_s']
+        if self._jitter_s > 0.0 and not hasattr(self, '_rng'):
+            self._reset_jitter()
         # constants of the substep loop, read once (a dict lookup each per step cost ~0.6 µs)
         self._consts = (p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'], h, p['resistance_ohm'],
                         p['back_emf_v_s_per_rad'], p['torque_constant_nm_per_a'], p['viscous_friction_nm_s_per_rad'],
@@ -154,6 +166,9 @@ class GearMotorPlant:
         runs on the command of m steps ago until f·dt, then on the one of m - 1 steps ago
         (:meth:`step_switching`), as a plant side that applies commands on arrival.
         """
+        if self._jitter_s > 0.0:
+            self._step_jittered(pwm)
+            return
         if self._latency_steps == 0 and self._latency_frac == 0.0:
             u = self.apply_pwm(pwm)
             self.applied_pwm = u
@@ -188,6 +203,45 @@ class GearMotorPlant:
         self.applied_pwm = (u0 * n_before + u1 * (n - n_before)) / n
         self.steps += 1
         self.t_s = self.steps * self.dt_s
+
+    def _step_jittered(self, pwm: float) -> None:
+        """One period with commands arriving at random latencies (``command_latency_jitter_s`` > 0).
+
+        The command answering the measurement at the start of this period arrives after
+        L = max(command_latency_s + σ·N(0, 1), 0); each arrival takes effect at the nearest substep
+        and holds until a newer command arrives; a command arriving after a newer one is dropped.
+        """
+        n = self.params['substeps']
+        dt = self.dt_s
+        t0 = self.steps * dt
+        self._seq_sent += 1
+        lat = self.params['command_latency_s'] + self._jitter_s * self._rng.gauss(0.0, 1.0)
+        self._pending.append((t0 + (lat if lat > 0.0 else 0.0), self._seq_sent, pwm))
+        # substep index at which each command in flight lands (n or more: not in this period)
+        events = sorted((max(int(round((a - t0) / dt * n)), 0), seq, u) for a, seq, u in self._pending)
+        self._pending = [(a, seq, u) for a, seq, u in self._pending if int(round((a - t0) / dt * n)) >= n]
+        seq_held, u_held = self._held
+        total = 0.0
+        i = 0
+        for idx, seq, u in events:
+            if idx >= n:
+                break
+            if seq <= seq_held:
+                continue              # overtaken by a newer command: dropped
+            if idx > i:
+                u_app = self.apply_pwm(u_held)
+                self._integrate(u_app, idx - i)
+                total += u_app * (idx - i)
+                i = idx
+            seq_held, u_held = seq, u
+        if i < n:
+            u_app = self.apply_pwm(u_held)
+            self._integrate(u_app, n - i)
+            total += u_app * (n - i)
+        self._held = (seq_held, u_held)
+        self.applied_pwm = total / n
+        self.steps += 1
+        self.t_s = self.steps * dt
 
     def _integrate(self, u: float, n: int) -> None:
         """``n`` substeps of dt/substeps with the (sanitised) PWM ``u`` held."""

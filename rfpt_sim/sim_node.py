@@ -101,6 +101,9 @@ class SimNode(Node):
         self._pub_wall_ns = 0
         self.create_timer(1.0, self.diagnostics_callback)
         self._stamp_ns = 0
+        if self.mode == 'realtime' and (values['command_latency_s'] or values['command_latency_jitter_s']):
+            self.get_logger().warning('command_latency_s / command_latency_jitter_s model latency in lockstep '
+                                      'and offline runs; in realtime the latency is the real one (ignored)')
         self.get_logger().info(f"plant up: mode={self.mode}, spring={'on' if values['spring_enabled'] else 'off'}"
                                f", duration={values['duration_s']} s")
 

@@ -114,3 +114,51 @@ def test_delay_parameters_are_validated_and_retunable():
     assert ctrl.delay.fraction == 0.5 and ctrl.params['forecast_horizon_steps'] == 1
     ctrl.set_params({'command_delay_estimate': True})   # estimating from the fixed value
     assert ctrl.delay.fraction == 0.5
+
+
+class _Scripted:
+    """Latency draws given in advance (N(0, 1) values), for an exact timeline."""
+
+    def __init__(self, values):
+        self.values = list(values)
+
+    def gauss(self, mu, sigma):
+        return self.values.pop(0)
+
+
+def test_jittered_latency_applies_on_arrival_and_drops_overtaken_commands():
+    p = dict(PLANT_PARAMS.defaults(), command_latency_s=1e-3, command_latency_jitter_s=1e-3)
+    plant = GearMotorPlant(p)
+    # latencies 1.5, 0.2, 0.3, 0.1 ms: command 0 lands at 1.5 ms, after command 1 (1.2 ms): dropped
+    plant._rng = _Scripted([0.5, -0.8, -0.7, -0.9])
+    applied = []
+    for c in (100.0, 200.0, 150.0, 50.0):
+        plant.step(c)
+        applied.append(plant.applied_pwm)
+    assert applied == pytest.approx([0.0, 0.8 * 200, 0.3 * 200 + 0.7 * 150, 0.1 * 150 + 0.9 * 50])
+
+
+def test_jitter_is_seeded_and_tiny_jitter_is_the_constant_latency():
+    def applied_series(**over):
+        plant = GearMotorPlant(dict(PLANT_PARAMS.defaults(), command_latency_s=4e-4, **over))
+        out = []
+        for k in range(300):
+            plant.step(100.0 * np.sin(k / 7.0))
+            out.append(plant.applied_pwm)
+        return out
+    assert applied_series(command_latency_jitter_s=1e-12) == applied_series()
+    a = applied_series(command_latency_jitter_s=2e-4, command_latency_seed=5)
+    assert a == applied_series(command_latency_jitter_s=2e-4, command_latency_seed=5)
+    assert a != applied_series(command_latency_jitter_s=2e-4, command_latency_seed=6)
+
+
+def test_offline_jitter_model_shows_what_the_realtime_loop_shows():
+    # measured: N(0.6 ms, 0.2 ms) offline gives e_max 10.5 mrad (realtime runs: 9.5-16), mu_e 1.9
+    def run(**ctrl):
+        cfg = ExperimentConfig(seconds=20.0)
+        cfg.controller.update(ctrl)
+        cfg.plant.update(command_latency_s=6e-4, command_latency_jitter_s=2e-4)
+        return run_experiment(cfg, keep_series=False)
+    plain, aware, two = run(command_delay_estimate=False), run(), run(forecast_horizon_steps=2)
+    assert aware['mu_e'] < 0.8 * plain['mu_e']
+    assert two['e_max'] < aware['e_max'] < plain['e_max']
