@@ -63,7 +63,7 @@ sim:
     duration_s: 0.0
     # Realtime: no fresh command for this long → PWM 0 (as the MCU watchdog) [s]; float in (0.0, 10.0]
     command_timeout_s: 0.1
-    # Lockstep: re-publish the joint state if its command has not arrived after this long (best-effort loss) [s]; float in [0.001, 10.0]
+    # Lockstep (and the realtime start handshake): re-publish the joint state if its command has not arrived after this long (best-effort loss) [s]; float in [0.001, 10.0]
     lockstep_retry_s: 0.005
     # Give up if no controller answers within this long [s]; float in [0.1, 3600.0]
     start_timeout_s: 30.0

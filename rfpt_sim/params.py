@@ -83,8 +83,8 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
       min=0.0, max=1e7, read_only=True),
     P('command_timeout_s', float, 0.1, 's', 'Realtime: no fresh command for this long → PWM 0 '
       '(as the MCU watchdog)', min=0.0, max=10.0, exclusive_min=True),
-    P('lockstep_retry_s', float, 0.005, 's', 'Lockstep: re-publish the joint state if its command has not '
-      'arrived after this long (best-effort loss)', min=0.001, max=10.0),
+    P('lockstep_retry_s', float, 0.005, 's', 'Lockstep (and the realtime start handshake): re-publish the '
+      'joint state if its command has not arrived after this long (best-effort loss)', min=0.001, max=10.0),
     P('start_timeout_s', float, 30.0, 's', 'Give up if no controller answers within this long', min=0.1,
       max=3600.0),
     P('wait_for_subscribers', int, 1, '', 'Start stepping once joint_states has this many subscribers '

@@ -246,18 +246,19 @@ class SimNode(Node):
         dt_ns = self.dt_ns
         plant = self.plant
         mono = time.monotonic_ns
-        # Tick 0, the initial state, goes out before the clock starts: the first write of a new DDS
-        # writer sometimes blocks (measured here: ~180 ms in about one run in six), which would
-        # otherwise start the run with a burst of ~180 late ticks. The clock starts when it returned;
-        # stamps stay on the δt grid from tick 0, so wall time = stamp + offset.
+        # Start handshake: tick 0 (the initial state) is published, re-published every
+        # lockstep_retry_s, until its command is back; the 1 kHz clock starts then. Measured without
+        # it: the first write of a new DDS writer sometimes blocked ~180 ms, and the first sample
+        # sometimes reached the controller only after ~200 ms, so runs began with a burst of late
+        # ticks and ~0.2 s of PWM 0. Stamps stay on the δt grid from tick 0: wall = stamp + offset.
         self.k = 0
         stamp0_ns = time.time_ns()
-        self._publish_state(stamp0_ns)
+        if not self._start_handshake(stamp0_ns):
+            return
         start_mono = mono()
         offset_ns = self._wall_offset_ns = time.time_ns() - stamp0_ns
-        if offset_ns > dt_ns:
-            self.get_logger().warning(f'first joint state took {offset_ns / 1e6:.1f} ms to publish; '
-                                      'the 1 kHz clock starts after it')
+        self.get_logger().info(f'loop closed {offset_ns / 1e6:.1f} ms after the first joint state; '
+                               '1 kHz clock started')
         k = 1
         held = 0.0
         held_stamp = -1
@@ -276,7 +277,8 @@ class SimNode(Node):
                 pwm, cstamp, arrival = self._cmd_pwm, self._cmd_stamp_ns, self._cmd_arrival_ns
             if cstamp != held_stamp and cstamp >= 0:
                 # a new command: it acted from its arrival (clipped to this interval)
-                self.latencies_ns.append(arrival - (cstamp + offset_ns))
+                if k > 1:  # tick 0's command closed the handshake: no latency sample
+                    self.latencies_ns.append(arrival - (cstamp + offset_ns))
                 frac = (arrival - prev_wall_ns) / dt_ns
                 before = held
                 held, held_stamp = pwm, cstamp
@@ -298,6 +300,29 @@ class SimNode(Node):
             self.k = k
             self._publish_state(stamp_ns)
             k += 1
+
+    def _start_handshake(self, stamp0_ns: int) -> bool:
+        """Publish tick 0 until its command arrives; False if none came within start_timeout_s."""
+        mono = time.monotonic_ns
+        retry_ns = int(self.retry_s * 1e9)
+        give_up = mono() + int(self.start_timeout_s * 1e9)
+        last_pub = None
+        while not self.done.is_set() and rclpy.ok():
+            with self._lock:
+                if self._cmd_stamp_ns == stamp0_ns:
+                    return True
+            now = mono()
+            if now > give_up:
+                self.get_logger().error('no controller answered: giving up')
+                self._finish('no controller answered within start_timeout_s')
+                return False
+            if last_pub is None or now - last_pub >= retry_ns:
+                if last_pub is not None:
+                    self.stats['retries'] += 1
+                self._publish_state(stamp0_ns)
+                last_pub = mono()
+            time.sleep(5e-4)
+        return False
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_callback(self) -> None:

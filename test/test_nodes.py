@@ -220,3 +220,18 @@ def test_realtime_sim_zeroes_pwm_when_the_controller_stops(probe):
     finally:
         stop(ctrl, signal.SIGKILL)
         stop(sim)
+
+
+def test_realtime_clock_waits_for_the_first_command(tmp_path):
+    # no controller: tick 0 is re-published, the 1 kHz clock never starts, the sim gives up cleanly
+    summary = tmp_path / 'sim.json'
+    sim = start('rfpt_sim.sim_node', '-p', 'mode:=realtime', '-p', 'start_timeout_s:=1.5', '-p',
+                'wait_for_subscribers:=0', '-p', f'summary_file:={summary}')
+    try:
+        assert sim.wait(timeout=30) == 1
+    finally:
+        out = stop(sim)
+    import json
+    res = json.loads(summary.read_text())
+    assert res['steps'] == 0 and res['deadline_misses'] == 0
+    assert res['retries'] > 10 and 'no controller answered' in res['failed'], out
