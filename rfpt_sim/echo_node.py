@@ -43,10 +43,16 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
             proc = subprocess.Popen([sys.executable, '-m', 'rfpt_sim.echo_node', kind], env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             try:
-                t_end = time.monotonic() + 20
-                while node.count_subscribers('rfpt/bench_ping') == 0 and time.monotonic() < t_end:
-                    time.sleep(0.05)
-                time.sleep(0.5)
+                # warm up until the echo answers: the subscription count alone is not enough, a
+                # SIGKILLed predecessor's reader stays in discovery for a while (measured: the
+                # 'direct' echo after the killed 'events' one then lost its first 50 pings)
+                t_end = time.monotonic() + 10
+                while time.monotonic() < t_end:
+                    pub.publish(msg)
+                    if sub.take(0.05) is not None:
+                        break
+                while sub.take(0.01) is not None:
+                    pass
                 rtt, lost = [], 0
                 for _ in range(n):
                     t0 = time.perf_counter_ns()
