@@ -313,7 +313,7 @@ def _robust_ylim(ax, t: np.ndarray, series: list) -> None:
 
 
 def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
-    """Write the four figures of one run; return their paths."""
+    """Write the figures of one run (up to five); return their paths."""
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
     written = []
@@ -442,6 +442,38 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
             extra.set_visible(False)
         title = _title(run) + f' — Hammerstein model n = {n}, $n_a$ = {na}, $n_b$ = {nb}: RLS'
         written.append(_save(fig, title, os.path.join(out_dir, 'rls.png')))
+
+    # (e) what was commanded vs what the plant applied, and the command-delay estimate (TIMING.md)
+    cmd = run['command']
+    if cmd['stamp_ns'].size and js['stamp_ns'].size and cmd['effort'].shape[1] and js['effort'].shape[1]:
+        t_c, u_c = time_s(run, cmd), cmd['effort'][:, 0]
+        t_j, u_j = time_s(run, js), js['effort'][:, 0]
+        in_w = (t_e >= w0) & (t_e < w1) & np.isfinite(e)
+        t_peak = float(t_e[in_w][np.argmax(np.abs(e[in_w]))]) if in_w.any() else float(t_c[-1])
+        delay = _column(internals, 'command_delay_fraction') if internals['stamp_ns'].size else None
+        fig, axes = plt.subplots(1, 2 if delay is not None else 1, figsize=(12 if delay is not None else 8, 4.2),
+                                 constrained_layout=True, squeeze=False)
+        ax = axes[0][0]
+        sel_c = np.abs(t_c - t_peak) <= 0.02
+        sel_j = np.abs(t_j - t_peak) <= 0.02
+        # a command acts from its joint state on; the echo at t_k is the mean over (t_{k-1}, t_k]
+        ax.step(t_c[sel_c], u_c[sel_c], where='post', color='C0', label='commanded (from its joint state on)')
+        ax.step(t_j[sel_j], u_j[sel_j], where='pre', color='C3', label='applied (echo, mean over the interval)')
+        ax.axvline(t_peak, color='0.5', linewidth=0.8, linestyle=':')
+        ax.set_xlabel('t [s]')
+        ax.set_ylabel('PWM')
+        ax.set_title(f'Command vs applied PWM around the largest error (t = {t_peak:.3f} s)')
+        ax.legend(loc='upper right', fontsize=8)
+        if delay is not None:
+            ax = axes[0][1]
+            ax.plot(t_i, delay, color='k')
+            ax.set_ylim(-0.05, 1.05)
+            ax.set_xlabel('t [s]')
+            ax.set_ylabel('f [sample periods]')
+            ax.set_title(f'Estimated command delay f (end: {delay[-1]:.2f} of a period)')
+            _phase_lines(ax, run)
+        title = _title(run) + ' — commanded and applied PWM, command delay'
+        written.append(_save(fig, title, os.path.join(out_dir, 'command.png')))
     return written
 
 

@@ -498,8 +498,8 @@ def test_report_indices_equal_live_messages_and_offline_run(live, tmp_path):
     ref = run_indices(run, source='reference')
     for key in ('e_max', 'mu_e', 'sigma_e'):
         assert ref[key] == pytest.approx(res[key], rel=1e-12, abs=1e-15), key
-    # figures: four PNGs, non-trivial
-    for name in ('position_error.png', 'velocity_acceleration.png', 'deformation.png', 'rls.png'):
+    # figures: five PNGs, non-trivial
+    for name in ('position_error.png', 'velocity_acceleration.png', 'deformation.png', 'rls.png', 'command.png'):
         png = out_dir / name
         assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 20_000, name
     # the text form shows the paper's values beside
