@@ -18,6 +18,9 @@ import math
 ROUNDING_PWM = 0.5
 #: Σ d² [PWM²] (with forgetting) needed before the estimate replaces the initial value.
 MIN_EXCITATION_PWM2 = 100.0
+#: Weighted count of recent echoes that differ from the command by more than rounding, needed
+#: before the fit is used; below it the plant applies what it was sent: f̂ = 0 exactly.
+MIN_EVIDENCE = 0.5
 
 
 class CommandDelayEstimator:
@@ -29,8 +32,10 @@ class CommandDelayEstimator:
     .. math:: \\hat f = \\mathrm{clip}_{[0,1]}\\frac{\\sum_i \\lambda^{k-i} d_i r_i}
                                               {\\sum_i \\lambda^{k-i} d_i^2}
 
-    where :math:`r` is first shrunk by the integer rounding of the PWM (:data:`ROUNDING_PWM`):
-    an echo that equals the command up to rounding (lockstep) gives exactly :math:`\\hat f = 0`.
+    an unbiased fit (the integer rounding of the PWM is zero-mean noise in r). While no recent echo
+    differs from its command by more than the rounding (:data:`ROUNDING_PWM`) — lockstep, offline —
+    the plant evidently applies what it is sent and :math:`\\hat f = 0` exactly (measured: shrinking
+    r by the rounding instead biased f̂ low, 0.4 vs 0.65, while the command was smooth).
 
     Parameters
     ----------
@@ -57,6 +62,7 @@ class CommandDelayEstimator:
         """Forget all samples; :attr:`fraction` back to the initial value."""
         self._num = 0.0
         self._den = 0.0
+        self._evidence = 0.0
         self.fraction = self.initial
 
     def update(self, cmd_prev2: float, cmd_prev: float, applied: float) -> float:
@@ -73,13 +79,16 @@ class CommandDelayEstimator:
             return self.fraction
         d = cmd_prev - cmd_prev2
         r = cmd_prev - applied
-        # integer rounding of the applied PWM is not delay
-        r = r - ROUNDING_PWM if r > ROUNDING_PWM else (r + ROUNDING_PWM if r < -ROUNDING_PWM else 0.0)
         lam = self.forgetting
         # EW least squares of r = f·d
         self._num = lam * self._num + d * r
         self._den = lam * self._den + d * d
+        # evidence of delay: an echo further from its command than integer rounding explains
+        self._evidence = lam * self._evidence + (1.0 if abs(r) > ROUNDING_PWM + 1e-9 else 0.0)
         if self._den >= MIN_EXCITATION_PWM2:
-            f = self._num / self._den
-            self.fraction = 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
+            if self._evidence < MIN_EVIDENCE:
+                self.fraction = 0.0
+            else:
+                f = self._num / self._den
+                self.fraction = 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
         return self.fraction
