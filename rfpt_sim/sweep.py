@@ -179,10 +179,14 @@ def main(args=None) -> int:
     except (ParamError, OSError, json.JSONDecodeError) as exc:
         print(f'rfpt-sweep: error: {exc}', file=sys.stderr)
         return 2
+    prefix = ns.out
+    for ext in ('.csv', '.json', '.png'):
+        if prefix.endswith(ext):   # a file name given for the prefix: 'a.csv' -> a.csv, a.json
+            prefix = prefix[:-len(ext)]
     results = run_sweep(base, sets, ns.jobs)
-    paths = write_table(ns.out, results)
+    paths = write_table(prefix, results)
     if len(grid) == 2 and not ns.list:
-        paths.append(write_heatmap(ns.out + '_heatmap.png', grid, results))
+        paths.append(write_heatmap(prefix + '_heatmap.png', grid, results))
     top = best(results, ns.metric)
     summary = {'runs': len(results), 'failed': sum('error' in r for r in results), 'best': top, 'files': paths}
     if ns.json:
