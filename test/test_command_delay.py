@@ -77,7 +77,7 @@ def test_delay_aware_forecast_recovers_most_of_the_latency_loss():
     lockstep = _run(0.0)
     plain = _run(6e-4, command_delay_estimate=False)
     aware = _run(6e-4)
-    # measured (20 s, s = 3, rad): lockstep 0.00698, plain 0.0129, delay-aware 0.00833
+    # measured (20 s, s = 3, rad): lockstep 0.00698, plain 0.0129, delay-aware 0.00791
     assert plain['e_max'] > 1.6 * lockstep['e_max']
     assert aware['e_max'] < 0.75 * plain['e_max']
     assert aware['e_max'] < 1.5 * lockstep['e_max']
@@ -97,7 +97,7 @@ def test_two_step_horizon_handles_a_whole_period_of_latency():
     # a plant that applies commands at its next tick (the Teensy firmware): f = 1
     plain = _run(1e-3, command_delay_estimate=False)
     two = _run(1e-3, forecast_horizon_steps=2)
-    # measured (20 s, s = 3, rad): one-step without the model 0.0194, two-step 0.0077 (lockstep 0.00698)
+    # measured (20 s, s = 3, rad): one-step without the model 0.0194, two-step 0.00748 (lockstep 0.00698)
     assert two['e_max'] < 0.5 * plain['e_max']
     assert two['e_max'] < 0.012
 
@@ -153,7 +153,8 @@ def test_jitter_is_seeded_and_tiny_jitter_is_the_constant_latency():
 
 
 def test_offline_jitter_model_shows_what_the_realtime_loop_shows():
-    # measured: N(0.6 ms, 0.2 ms) offline gives e_max 10.5 mrad (realtime runs: 9.5-16), mu_e 1.9
+    # measured (seed 1, mrad): plain 14.3 / 2.86, delay-aware 9.41 / 2.00, two-step 7.55 / 1.95 (e_max / mu_e);
+    # realtime runs: e_max 6-16, mu_e 1.1-2.2
     def run(**ctrl):
         cfg = ExperimentConfig(seconds=20.0)
         cfg.controller.update(ctrl)
