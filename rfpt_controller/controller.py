@@ -25,8 +25,8 @@ STATUS_DISABLED = 'disabled'
 MAX_STEPS = CONTROLLER_PARAMS['steps'].max
 #: Largest command-delay fraction the one-step forecast uses: a command landing at the very end of
 #: the interval does not move the next sample at all, so the one-step forecast would lose its
-#: dependence on the candidate. Plants that apply commands at the next tick (f = 1, the Teensy
-#: firmware) want ``forecast_horizon_steps = 2``.
+#: dependence on the candidate. (The two-step forecast stays defined up to f = 1; measured at f = 1,
+#: neither is clearly better: docs/TIMING.md.)
 ONE_STEP_MAX_DELAY = 0.9
 
 
@@ -294,7 +294,11 @@ class RfptController:
 
     # ------------------------------------------------------------------ introspection
     def internal_labels(self) -> list[str]:
-        """Labels of :meth:`internal_values`, in order (units in the names)."""
+        """Labels of :meth:`internal_values`, in order (units in the names).
+
+        ``y_hat_j`` is the forecast that produced ``D_j``: ŷ_{k+1}, or ŷ_{k+2} with
+        ``forecast_horizon_steps = 2``; ``command_delay_fraction`` is the f used by the forecast.
+        """
         s = MAX_STEPS if self._steps < 3 else self._steps
         labels = ['e_rad', 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', 'qd_S_rad_s', 'qdd_S_rad_s2',
                   'qd_R_rad_s', 'qdd_R_rad_s2', 'command_pwm', 'iterations', 'trace_P', 'rls_error_rad_s2',
