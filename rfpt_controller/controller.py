@@ -297,7 +297,8 @@ class RfptController:
         """Labels of :meth:`internal_values`, in order (units in the names).
 
         ``y_hat_j`` is the forecast that produced ``D_j``: ŷ_{k+1}, or ŷ_{k+2} with
-        ``forecast_horizon_steps = 2``; ``command_delay_fraction`` is the f used by the forecast.
+        ``forecast_horizon_steps = 2``; ``command_delay_fraction`` is f̂, estimated or fixed (the one-step
+        forecast uses at most :data:`ONE_STEP_MAX_DELAY` of it).
         """
         s = MAX_STEPS if self._steps < 3 else self._steps
         labels = ['e_rad', 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', 'qd_S_rad_s', 'qdd_S_rad_s2',
