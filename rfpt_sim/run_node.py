@@ -285,7 +285,9 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     if stamps.size == 0:
         raise RuntimeError('no controller internals received')
     if stamps.size < n:
-        print(f'rfpt-run: warning: {n - stamps.size} of {n} controller samples were not received; '
+        why = ('' if mode == 'lockstep' else ' (in realtime mostly steps the controller never made: a joint state '
+               'that arrived while it was busy is replaced by the next one in its depth-1 queue)')
+        print(f'rfpt-run: warning: {n - stamps.size} of {n} controller samples were not received{why}; '
               'the indices cover the rest', file=sys.stderr)
     # lockstep stamps are sim time from 0; realtime stamps are wall clock from the first tick
     t = (stamps - (0 if mode == 'lockstep' else stamps[0])) * 1e-9
