@@ -24,24 +24,14 @@
 #include "rfpt_fw/cobs.hpp"
 #include "rfpt_fw/firmware.hpp"
 #include "rfpt_fw/frame.hpp"
+#include "test_rng.hpp"
 
 namespace {
 
 using rfpt_fw::FrameType;
 using Bytes = std::vector<std::uint8_t>;
 
-struct Rng {
-  std::uint64_t s;
-  explicit Rng(std::uint64_t seed) : s(seed * 0x9E3779B97F4A7C15ull + 1) {}
-  std::uint64_t next() {
-    s ^= s >> 12;
-    s ^= s << 25;
-    s ^= s >> 27;
-    return s * 0x2545F4914F6CDD1Dull;
-  }
-  std::uint32_t below(std::uint32_t n) { return static_cast<std::uint32_t>(next() % n); }
-  std::uint8_t byte() { return static_cast<std::uint8_t>(next() >> 56); }
-};
+using rfpt_test::Rng;
 
 enum Mutation { kNone, kBitFlip, kByteSet, kTruncate, kInsert, kDelete, kDuplicate, kGarbage,
                 kMutationCount };

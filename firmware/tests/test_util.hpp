@@ -17,6 +17,7 @@
 #include "rfpt_fw/crc32.hpp"
 #include "rfpt_fw/firmware.hpp"
 #include "rfpt_fw/frame.hpp"
+#include "test_rng.hpp"
 
 namespace rfpt_test {
 
@@ -52,19 +53,6 @@ inline const mini_json::Value& vectors() {
   return v;
 }
 
-/// Deterministic xorshift64* generator (seeded randomness in tests, DESIGN.md §9).
-struct Rng {
-  std::uint64_t s;
-  explicit Rng(std::uint64_t seed) : s(seed * 0x9E3779B97F4A7C15ull + 1) {}
-  std::uint64_t next() {
-    s ^= s >> 12;
-    s ^= s << 25;
-    s ^= s >> 27;
-    return s * 0x2545F4914F6CDD1Dull;
-  }
-  std::uint32_t below(std::uint32_t n) { return static_cast<std::uint32_t>(next() % n); }
-  std::uint8_t byte() { return static_cast<std::uint8_t>(next() >> 56); }
-};
 
 inline Bytes wire(rfpt_fw::FrameType t, std::uint16_t session, std::uint16_t seq,
                   const std::uint8_t* payload = nullptr, std::size_t len = 0) {
