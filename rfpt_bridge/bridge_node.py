@@ -56,15 +56,13 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence
 import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
-from rfpt_controller.fast_loop_node import DirectSubscription
-from rfpt_controller.node_params import (StartupParamError, ValidatedParams, declare_tables,
-                                         handle_help)
+from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
+from rfpt_controller.node_params import ValidatedParams, declare_tables, handle_help
 from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 
 from . import protocol as P
@@ -912,8 +910,11 @@ class BridgeNode(Node):
             self.arm_timeout_s = changes['arm_timeout_s']
         self.get_logger().info(f'applied parameter change: {changes}')
 
-    def run(self) -> None:
-        """Start the reader thread and forward commands from this thread until shutdown."""
+    def run(self) -> int:
+        """Start the reader thread and forward commands from this thread until shutdown.
+
+        Returns 1 if the bridge failed (:attr:`failed`), else 0.
+        """
         self.link.start()
         take = self.command_sub.take
         t_start = time.monotonic()
@@ -924,7 +925,7 @@ class BridgeNode(Node):
                                f'({self.start_timeout_s:g} s); link: {self.link.state_name()}, '
                                f'session ready: {self.link.session_ready}')
                 self.get_logger().error(self.failed)
-                return
+                return 1
             data = take(0.05)
             if data is not None:
                 try:
@@ -938,6 +939,7 @@ class BridgeNode(Node):
                 self._apply_changes(self.params.take_pending())
         if self.done.is_set():
             self.get_logger().info(f'duration_s reached ({self.duration_ns / 1e9:g} s of MCU time)')
+        return 1 if self.failed else 0
 
     # ------------------------------------------------------------------ services
     def arm_callback(self, request, response):
@@ -1014,57 +1016,19 @@ class BridgeNode(Node):
         print(f'rfpt-bridge: summary {json.dumps(summary)}', flush=True)
 
 
-def _spin_quietly(executor) -> None:
+def _disarm_at_exit(node: BridgeNode) -> None:
     try:
-        executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
+        node.shutdown()
+    except Exception as exc:  # never skip the cleanup that follows
+        print(f'rfpt-bridge: shutdown: {exc}', flush=True)
 
 
 def main(args=None):
     """Entry point of ``bridge`` / ``rfpt-bridge``; SIGINT/SIGTERM disarm the board and exit."""
-    import signal
-
     if handle_help(args, 'rfpt-bridge', __doc__, (BRIDGE_PARAMS,)):
         return 0
-    # the reader thread must not wait 5 ms for the GIL behind a busy sibling (as in the sim node)
-    sys.setswitchinterval(1e-4)
-    rclpy.init(args=args)
-    node = executor = spinner = None
-    code = 0
-
-    def _term(_signum, _frame):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _term)
-    try:
-        node = BridgeNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin_quietly, args=(executor,), name='bridge-executor',
-                                   daemon=True)
-        spinner.start()
-        node.run()
-        code = 1 if node.failed else 0
-    except StartupParamError as exc:
-        print(f'rfpt-bridge: error: {exc}', flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            try:
-                node.shutdown()
-            except Exception as exc:  # never skip the cleanup below
-                print(f'rfpt-bridge: shutdown: {exc}', flush=True)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-            spinner.join(timeout=2.0)
-        if node is not None:
-            node.command_sub.destroy()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_loop_node(BridgeNode, 'rfpt-bridge', args, loop_subs=('command_sub',), on_exit=_disarm_at_exit,
+                         sigterm_exits=True)
 
 
 if __name__ == '__main__':

@@ -64,7 +64,8 @@ class DirectSubscription:
             self._sub.destroy()
 
 
-def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None) -> int:
+def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
+                  sigterm_exits: bool = False) -> int:
     """Shared ``main`` of the loop nodes: the node's own loop in this thread, the executor beside it.
 
     Parameters
@@ -77,7 +78,10 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None) -
     loop_subs : iterable of str
         Attribute names of the node's :class:`DirectSubscription` objects, destroyed at exit.
     on_exit : callable, optional
-        ``f(node)`` called once at exit (e.g. print a summary).
+        ``f(node)`` called once at exit, before the executor stops (e.g. print a summary, disarm).
+    sigterm_exits : bool
+        SIGTERM takes the same clean way out as SIGINT (KeyboardInterrupt in the loop), so
+        ``on_exit`` runs.
 
     Returns
     -------
@@ -102,6 +106,13 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None) -
     # for a busy sibling (measured: fewer deadline misses and late commands)
     sys.setswitchinterval(1e-4)
     rclpy.init(args=args)
+    if sigterm_exits:
+        import signal
+
+        def _term(_signum, _frame):
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _term)
     node = executor = spinner = None
     code = 0
     try:
