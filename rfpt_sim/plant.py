@@ -6,6 +6,7 @@ period with the command held constant (zero-order hold) and the mechanics integr
 from __future__ import annotations
 
 import math
+import random
 from typing import Any, Mapping
 
 from .params import PLANT_PARAMS
@@ -109,13 +110,8 @@ class GearMotorPlant:
         self._rad_per_count = 2.0 * math.pi / self._cpr
         # encoder zero at power-up is the initial position: counts are relative, positions absolute
         self._count_offset = math.floor(self.q_rad / self._rad_per_count + 1e-9)
-        self._cmd_history = []
         self._configure()
-        self._reset_jitter()
-
-    def _reset_jitter(self) -> None:
-        import random
-
+        # modelled command latency (command_latency_s, command_latency_jitter_s)
         self._rng = random.Random(self.params['command_latency_seed'])
         self._pending = []      # (arrival time [s], sequence number, pwm) of commands in flight
         self._seq_sent = 0
@@ -127,17 +123,8 @@ class GearMotorPlant:
         l_e, l_t = p['spring_lever_m'], p['spring_mount_distance_m']
         inertia = p['inertia_kg_m2'] + (p['coupling_inertia_kg_m2'] if spring else 0.0)
         h = self.dt_s / p['substeps']
-        # command latency as whole periods + a fraction (rounded to substeps by step_switching)
-        lat = p['command_latency_s'] / self.dt_s
-        self._latency_steps = int(math.floor(lat + 1e-9))
-        self._latency_frac = max(lat - self._latency_steps, 0.0)
-        if self._latency_frac < 1e-9:
-            self._latency_frac = 0.0
-        if not hasattr(self, '_cmd_history'):
-            self._cmd_history = []
+        self._latency_s = p['command_latency_s']
         self._jitter_s = p['command_latency_jitter_s']
-        if self._jitter_s > 0.0 and not hasattr(self, '_rng'):
-            self._reset_jitter()
         # constants of the substep loop, read once (a dict lookup each per step cost ~0.6 µs)
         self._consts = (p['supply_voltage_v'], p['pwm_max'], p['dead_zone_pwm'], h, p['resistance_ohm'],
                         p['back_emf_v_s_per_rad'], p['torque_constant_nm_per_a'], p['viscous_friction_nm_s_per_rad'],
@@ -161,29 +148,17 @@ class GearMotorPlant:
     def step(self, pwm: float) -> None:
         """Advance one sample period with the command ``pwm`` answering the current measurement.
 
-        With ``command_latency_s`` = 0 the command is held over the whole period (zero-order hold).
-        With a latency L = (m + f)·dt it acts from L after the measurement it answers: this period
-        runs on the command of m steps ago until f·dt, then on the one of m - 1 steps ago
-        (:meth:`step_switching`), as a plant side that applies commands on arrival.
+        With ``command_latency_s`` = 0 (and no jitter) the command is held over the whole period
+        (zero-order hold). Otherwise it acts from its arrival, :meth:`_step_delayed`.
         """
-        if self._jitter_s > 0.0:
-            self._step_jittered(pwm)
+        if self._latency_s > 0.0 or self._jitter_s > 0.0:
+            self._step_delayed(pwm)
             return
-        if self._latency_steps == 0 and self._latency_frac == 0.0:
-            u = self.apply_pwm(pwm)
-            self.applied_pwm = u
-            self._integrate(u, self.params['substeps'])
-            self.steps += 1
-            self.t_s = self.steps * self.dt_s
-            return
-        hist = self._cmd_history
-        hist.append(pwm)
-        m = self._latency_steps
-        # commands older than the plant has seen are 0 (nothing was commanded before the start)
-        after = hist[-1 - m] if len(hist) > m else 0.0
-        before = hist[-2 - m] if len(hist) > m + 1 else 0.0
-        del hist[:-(m + 2)]
-        self.step_switching(before, after, self._latency_frac)
+        u = self.apply_pwm(pwm)
+        self.applied_pwm = u
+        self._integrate(u, self.params['substeps'])
+        self.steps += 1
+        self.t_s = self.steps * self.dt_s
 
     def step_switching(self, pwm_before: float, pwm_after: float, switch_fraction: float) -> None:
         """Advance one sample period in which the command changed part-way through.
@@ -204,18 +179,20 @@ class GearMotorPlant:
         self.steps += 1
         self.t_s = self.steps * self.dt_s
 
-    def _step_jittered(self, pwm: float) -> None:
-        """One period with commands arriving at random latencies (``command_latency_jitter_s`` > 0).
+    def _step_delayed(self, pwm: float) -> None:
+        """One period with the commands acting from their (modelled) arrival.
 
         The command answering the measurement at the start of this period arrives after
-        L = max(command_latency_s + σ·N(0, 1), 0); each arrival takes effect at the nearest substep
-        and holds until a newer command arrives; a command arriving after a newer one is dropped.
+        L = max(command_latency_s + σ·N(0, 1), 0) (σ = ``command_latency_jitter_s``, seeded; L may
+        exceed a period); each arrival takes effect at the nearest substep and holds until a newer
+        command arrives; a command arriving after a newer one is dropped. Before the first arrival
+        the plant holds 0 (nothing was commanded before the start).
         """
         n = self.params['substeps']
         dt = self.dt_s
         t0 = self.steps * dt
         self._seq_sent += 1
-        lat = self.params['command_latency_s'] + self._jitter_s * self._rng.gauss(0.0, 1.0)
+        lat = self._latency_s + (self._jitter_s * self._rng.gauss(0.0, 1.0) if self._jitter_s > 0.0 else 0.0)
         self._pending.append((t0 + (lat if lat > 0.0 else 0.0), self._seq_sent, pwm))
         # substep index at which each command in flight lands (n or more: not in this period)
         events = sorted((max(int(round((a - t0) / dt * n)), 0), seq, u) for a, seq, u in self._pending)
