@@ -1,29 +1,16 @@
 """ament_python setup for rfpt_testbench (``ros2 run rfpt_testbench <exe>`` on a full install)."""
+import pathlib
+import runpy
 from glob import glob
 
 from setuptools import setup
 
 PACKAGE = 'rfpt_testbench'
 
-# (ros2 run name, module:function). Every executable gets an ament name (for ``ros2 run``) and an
-# ``rfpt-`` console name (for the venv, where ros2cli is not installable).
-EXECUTABLES = {
-    'experiment': 'rfpt_sim.experiment:main',
-    'controller': 'rfpt_controller.controller_node:main',
-    'sim': 'rfpt_sim.sim_node:main',
-    'run': 'rfpt_sim.run_node:main',
-    'param': 'rfpt_controller.param_tool_node:main',
-    'record': 'rfpt_record.recorder_node:main',
-    'replay': 'rfpt_record.replay_node:main',
-    'report': 'rfpt_record.report:main',
-    'identify': 'rfpt_record.identify:main',
-    'bridge': 'rfpt_bridge.bridge_node:main',
-    'emulator': 'rfpt_bridge.emulator_node:main',
-    'bench': 'rfpt_sim.bench:main',
-    'sweep': 'rfpt_sim.sweep:main',
-    'fit-plant': 'rfpt_sim.fit_plant:main',
-    'protocol-bench': 'rfpt_bridge.protocol:main',
-}
+# The executables and packages are declared once, in rfpt_common/packaging.py (read, not imported:
+# building must not import the package).
+_LAYOUT = runpy.run_path(str(pathlib.Path(__file__).resolve().parent / 'rfpt_common' / 'packaging.py'))
+EXECUTABLES = _LAYOUT['EXECUTABLES']
 
 console_scripts = []
 for name, target in EXECUTABLES.items():
@@ -33,7 +20,7 @@ for name, target in EXECUTABLES.items():
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record'],
+    packages=list(_LAYOUT['PYTHON_PACKAGES']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml', 'LICENSE']),

@@ -2,7 +2,7 @@
 
 Stands where the simulator node stands in the loop of docs/DESIGN.md §4: it publishes the measurement
 and applies the controller's answer, but the plant is the real motor behind the Teensy (or the
-emulated board of :mod:`rfpt_bridge.emulator_node` on a pseudo-terminal). Link protocol:
+emulated board of :mod:`rfpt_bridge.emulator` on a pseudo-terminal). Link protocol:
 docs/PROTOCOL.md; bench how-to: docs/BENCH.md.
 
 Topics (relative names, like the simulator's):
@@ -50,7 +50,7 @@ telemetry showing the new state. The board is DISARMED after every (re)connectio
 Threads: the serial reader thread (:class:`SerialLink`) owns the port — open, HELLO handshake,
 reads, reconnect with exponential backoff after ``SerialException``/``OSError`` or
 ``telemetry_lost_s`` of silence — and publishes the joint states; the main thread takes commands
-from a :class:`~rfpt_controller.fast_loop_node.DirectSubscription` and writes CMD frames; the
+from a :class:`~rfpt_common.fast_loop.DirectSubscription` and writes CMD frames; the
 executor thread serves services, parameters and the diagnostics timer. No blocking read outside
 the reader thread.
 
@@ -80,14 +80,14 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
-from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
-from rfpt_controller.looptrace import LoopTrace
-from rfpt_controller.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
+from rfpt_common.fast_loop import DirectSubscription, run_loop_node
+from rfpt_common.looptrace import LoopTrace
+from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
                                          set_timer_period)
-from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
+from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 
-from . import protocol as P
-from .bridge_params import BRIDGE_PARAMS
+from rfpt_bridge import protocol as P
+from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 
 __all__ = ['LatencyHistogram', 'SerialLink', 'LinkDown', 'bridge_command', 'start_bridge_process',
            'main']
@@ -835,7 +835,7 @@ class BridgeNode(LifecycleNode):
         self.summary_file = values['summary_file']
         self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # loop topics as exact CDR (rfpt_record.cdr), like the controller and simulator nodes
+        # loop topics as exact CDR (rfpt_common.cdr), like the controller and simulator nodes
         self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS, raw=True)
         self.create_service(Trigger, '~/arm', self.arm_callback)
         self.create_service(Trigger, '~/disarm', self.disarm_callback)
@@ -865,7 +865,7 @@ class BridgeNode(LifecycleNode):
         self.done = threading.Event()
         self.failed = ''
         self.faults_seen = 0            # latching fault bits seen during the run
-        # wall-clock loop trace (rfpt-run --trace, rfpt_controller.looptrace.bridge_breakdown)
+        # wall-clock loop trace (rfpt-run --trace, rfpt_common.looptrace.bridge_breakdown)
         self.trace = LoopTrace(values['loop_trace_file'],
                                {'tlm': ('stamp_ns', 't_us', 'read_ns', 'published_ns'),
                                 'command': ('stamp_ns', 'received_ns', 'written_ns')})

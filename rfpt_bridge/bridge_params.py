@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from rfpt_controller.paramspec import ParamSpec, ParamTable
+from rfpt_common.paramspec import ParamSpec, ParamTable
 
 P = ParamSpec
 

@@ -1175,8 +1175,12 @@ def bench_decoder(n_frames: int = 100000, seed: int = 1) -> Dict[str, float]:
 def main(argv: Optional[List[str]] = None) -> int:
     """``python -m rfpt_bridge.protocol bench [N]``: print decoder throughput."""
     args = sys.argv[1:] if argv is None else argv
+    usage = 'usage: rfpt-protocol-bench bench [N_FRAMES]   (decoder throughput on N_FRAMES frames, default 100000)'
+    if args and args[0] in ('-h', '--help'):
+        print(usage)
+        return 0
     if not args or args[0] != 'bench':
-        print('usage: python -m rfpt_bridge.protocol bench [N_FRAMES]', file=sys.stderr)
+        print(usage, file=sys.stderr)
         return 2
     n = int(args[1]) if len(args) > 1 else 100000
     r = bench_decoder(n)

@@ -9,13 +9,13 @@ import math
 from typing import Any, Mapping
 
 
-from .deformation import deform
-from .delay import CommandDelayEstimator
-from .estimator import BackwardDifferenceEstimator, VelocityDifferenceAcceleration, tustin_lowpass_coefficients
-from .hammerstein import HammersteinRegressor, RecursiveLeastSquares, forecast_poly, forecast_two_step
-from .kinematic import KinematicBlock
-from .params import CONTROLLER_PARAMS
-from .trajectory import CosineTrajectory
+from rfpt_controller.deformation import deform
+from rfpt_controller.delay import CommandDelayEstimator
+from rfpt_controller.estimator import BackwardDifferenceEstimator, VelocityDifferenceAcceleration, tustin_lowpass_coefficients
+from rfpt_controller.hammerstein import HammersteinRegressor, RecursiveLeastSquares, forecast_poly, forecast_two_step
+from rfpt_controller.kinematic import KinematicBlock
+from rfpt_controller.params import CONTROLLER_PARAMS
+from rfpt_controller.trajectory import CosineTrajectory
 
 #: Status codes of :attr:`RfptController.status`.
 STATUS_OK = 'ok'
@@ -120,10 +120,10 @@ class RfptController:
 
         Raises
         ------
-        rfpt_controller.paramspec.ParamError
+        rfpt_common.paramspec.ParamError
             A bad value, or a change of a read-only parameter; nothing is changed.
         """
-        from .paramspec import ParamError
+        from rfpt_common.paramspec import ParamError
 
         for name, value in changes.items():
             if name in CONTROLLER_PARAMS and CONTROLLER_PARAMS[name].read_only \

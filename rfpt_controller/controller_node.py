@@ -27,14 +27,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from rfpt_record.cdr import CdrError, decode_joint_state, encode_joint_state_fields
+from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 
-from .controller import STATUS_BAD_MEASUREMENT, RfptController
-from .fast_loop_node import DirectSubscription, run_loop_node
-from .looptrace import LoopTrace
-from .node_params import ValidatedParams, declare_tables, diagnostic_status_name, handle_help, set_timer_period
-from .params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS, divergence_warnings
-from .stampguard import ACCEPT, DUPLICATE, JUMP, RESYNC, StampGuard
+from rfpt_controller.controller import STATUS_BAD_MEASUREMENT, RfptController
+from rfpt_common.fast_loop import DirectSubscription, run_loop_node
+from rfpt_common.looptrace import LoopTrace
+from rfpt_common.node_params import ValidatedParams, declare_tables, diagnostic_status_name, handle_help, set_timer_period
+from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS, divergence_warnings
+from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, RESYNC, StampGuard
 
 #: QoS of the 1 kHz loop topics: best effort, depth 1 (docs/DESIGN.md §4).
 LOOP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -90,7 +90,7 @@ class ControllerNode(Node):
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback, clock=steady)
         self.watchdog_timer = self.create_timer(min(0.01, self.timeout_s / 2), self.watchdog_callback, clock=steady)
 
-        # loop messages are encoded to exact CDR directly (rfpt_record.cdr, ~4 µs) and published raw
+        # loop messages are encoded to exact CDR directly (rfpt_common.cdr, ~4 µs) and published raw
         self._cmd_bytes = b''
         self._int_labels = self.core.internal_labels()
         self._t0_ns = None
@@ -112,7 +112,7 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ loop
     def run(self) -> None:
-        """Serve ``joint_states`` from this thread until shutdown (see fast_loop_node)."""
+        """Serve ``joint_states`` from this thread until shutdown (see rfpt_common.fast_loop)."""
         take = self.joint_state_sub.take
         lock = self.lock
         clock = time.perf_counter

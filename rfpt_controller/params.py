@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .paramspec import ParamSpec, ParamTable
+from rfpt_common.paramspec import ParamSpec, ParamTable
 
 P = ParamSpec
 

@@ -30,12 +30,12 @@ import warnings
 
 import numpy as np
 
-from rfpt_controller.cliutil import interruptible
+from rfpt_common.cliutil import interruptible
 from rfpt_controller.hammerstein import HammersteinRegressor, RecursiveLeastSquares, n_hammerstein_params
 from rfpt_controller.indices import parse_window
 
-from .mcap_io import TruncatedRecordingWarning
-from .report import ReportError, _column, _lookup, load_run
+from rfpt_record.mcap_io import TruncatedRecordingWarning
+from rfpt_record.report import ReportError, _column, _lookup, load_run
 
 
 def identification_data(path: str, window: tuple[float, float] | None = None) -> dict:

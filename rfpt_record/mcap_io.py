@@ -6,10 +6,10 @@ recorder node is a thin wrapper and the report, replay and tests run without ROS
 File layout (see ``docs/RECORDING.md``)
 ---------------------------------------
 * MCAP, profile ``ros2``; one Schema per message type, encoding ``ros2msg``, name
-  ``pkg/msg/Type``, data the full definition text (:mod:`rfpt_record.msgdefs`); one Channel
+  ``pkg/msg/Type``, data the full definition text (:mod:`rfpt_common.msgdefs`); one Channel
   per topic, message encoding ``cdr``, channel metadata ``offered_qos_profiles`` and
   ``topic_type_hash`` as rosbag2 (Jazzy) writes them.
-* Messages are exact little-endian CDR (:mod:`rfpt_record.cdr`), so ``rosbags``,
+* Messages are exact little-endian CDR (:mod:`rfpt_common.cdr`), so ``rosbags``,
   ``rclpy.serialization.deserialize_message``, rosbag2 and Foxglove all read them.
 * ``log_time`` is the reception time in nanoseconds since the Unix epoch, as rosbag2 (Jazzy)
   writes it: the rmw ``received_timestamp`` (system clock), or the recording node's ROS clock
@@ -54,7 +54,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as _McapWriter
 
-from . import cdr, msgdefs
+from rfpt_common import cdr, msgdefs
 
 try:
     import zstandard as _zstd
@@ -526,7 +526,7 @@ class McapRecorder:
             Topic name, e.g. ``'/joint_states'``.
         type_name : str
             ``pkg/msg/Type`` or ``pkg/Type``. JointState, DiagnosticArray and Clock use the
-            hand-written encoders of :mod:`rfpt_record.cdr`; other types use the
+            hand-written encoders of :mod:`rfpt_common.cdr`; other types use the
             ``mcap_ros2`` dynamic encoder built from the schema text.
         offered_qos_profiles : str, optional
             Channel metadata value, e.g. from :func:`qos_profiles_yaml` (default None:
@@ -594,7 +594,7 @@ class McapRecorder:
             Source timestamp [ns] (rmw ``source_timestamp``; the header stamp when there is
             none; None: ``log_time_ns``).
         msg : mapping or object
-            The message fields (see :mod:`rfpt_record.cdr`); an rclpy message works.
+            The message fields (see :mod:`rfpt_common.cdr`); an rclpy message works.
 
         Raises
         ------
@@ -1173,7 +1173,7 @@ class RecordingReader:
                 ) -> Iterator[Tuple[str, int, int, Any]]:
         """Yield ``(topic, log_time_ns, publish_time_ns, message)`` with decoded messages.
 
-        JointState, DiagnosticArray and Clock decode with :mod:`rfpt_record.cdr` into
+        JointState, DiagnosticArray and Clock decode with :mod:`rfpt_common.cdr` into
         :class:`types.SimpleNamespace` objects shaped like the ROS messages; other types
         with the ``mcap_ros2`` decoder built from the file's schema; a channel that neither
         can decode yields the raw ``bytes``.
@@ -1420,7 +1420,7 @@ def recover_recording(source: Union[PathLike, BinaryIO], destination: PathLike, 
     file's own ``rfpt_recording`` record (so the original one wins in
     :func:`read_metadata`), plus a ``rfpt_recovery`` record saying what was recovered.
     Channel metadata (QoS, type hash) is copied; schemas are rebuilt from
-    :mod:`rfpt_record.msgdefs` for each type.
+    :mod:`rfpt_common.msgdefs` for each type.
 
     Parameters
     ----------

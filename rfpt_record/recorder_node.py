@@ -3,7 +3,7 @@
 Data path (docs/DESIGN.md §6, docs/RECORDING.md)
 -------------------------------------------
 * **Receive thread**: one wait set over all recorded subscriptions (hidden from the executor, as
-  in :mod:`rfpt_controller.fast_loop_node`); each wake-up drains every subscription with
+  in :mod:`rfpt_common.fast_loop`); each wake-up drains every subscription with
   ``take_message(raw=True)`` (~3 µs; a deserialised JointState take cost ~32 µs here), then sleeps
   ``RECEIVE_BATCH_S`` so one wake-up serves several messages. MCAP ``log_time`` is the sample's DDS
   reception time (rmw ``received_timestamp``, epoch ns), so batching does not blur it, as rosbag2
@@ -31,9 +31,9 @@ buffer held (measured: names left over from earlier messages) and rosbags reject
 :class:`JointStateCanonicalizer` rewrites a raw JointState into exact CDR without decoding the
 floats (header, the cached name block when its non-padding bytes match, and the three float64
 arrays copied through with zero padding); ``Clock`` keeps its 8 payload bytes;
-``DiagnosticArray`` is decoded and re-encoded with :mod:`rfpt_record.cdr`; any other type is
+``DiagnosticArray`` is decoded and re-encoded with :mod:`rfpt_common.cdr`; any other type is
 deserialised by rclpy and encoded by the ``mcap_ros2`` fallback. The canonical bytes equal
-:func:`rfpt_record.cdr.encode_joint_state` of the deserialised message (tested).
+:func:`rfpt_common.cdr.encode_joint_state` of the deserialised message (tested).
 
 Counts
 ------
@@ -82,14 +82,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
 
-from rfpt_controller.node_params import (StartupParamError, bench_ros_args, declare_tables, diagnostic_status_name,
+from rfpt_common.node_params import (StartupParamError, bench_ros_args, declare_tables, diagnostic_status_name,
                                          normalize_namespace)
-from rfpt_controller.paramspec import ParamSpec as P
-from rfpt_controller.paramspec import ParamTable
-from rfpt_controller.stampguard import RESYNC, StampGuard
+from rfpt_common.paramspec import ParamSpec as P
+from rfpt_common.paramspec import ParamTable
+from rfpt_common.stampguard import RESYNC, StampGuard
 
-from . import cdr
-from .mcap_io import LOG_TIME_CLOCK, LOG_TIME_CLOCK_ROS, McapRecorder, RecordingError, qos_profiles_yaml
+from rfpt_common import cdr
+from rfpt_record.mcap_io import LOG_TIME_CLOCK, LOG_TIME_CLOCK_ROS, McapRecorder, RecordingError, qos_profiles_yaml
 
 #: The six testbench topics and their types (docs/DESIGN.md §4), by their names in the root namespace.
 TOPIC_TYPES = {
@@ -171,13 +171,13 @@ class JointStateCanonicalizer:
 
     rmw's serialized buffers carry uninitialised alignment padding and sometimes trailing bytes;
     the output has zero padding and ends after the last array (what
-    :func:`rfpt_record.cdr.encode_joint_state` writes). The ``frame_id`` + ``name[]`` block is
+    :func:`rfpt_common.cdr.encode_joint_state` writes). The ``frame_id`` + ``name[]`` block is
     rebuilt once per label set and reused while the non-padding bytes of a message's block match
     it (compared under a byte mask as one big integer); the float arrays are copied as bytes.
 
     Raises
     ------
-    rfpt_record.cdr.CdrError
+    rfpt_common.cdr.CdrError
         If the data is not little-endian CDR of a JointState (callers fall back to rclpy).
     """
 
@@ -541,7 +541,7 @@ class RecorderNode(Node):
         for t in self.topics:
             qos = RELIABLE_RECORD_QOS if self._reliable[t.topic] else LOOP_RECORD_QOS
             sub = self.create_subscription(t.msg_type, t.topic, lambda _msg: None, qos, raw=True)
-            # served by the receive thread, not the executor (see rfpt_controller.fast_loop_node)
+            # served by the receive thread, not the executor (see rfpt_common.fast_loop)
             self._subscriptions.remove(sub)
             for handler in sub.event_handlers:
                 self.remove_waitable(handler)
@@ -990,7 +990,7 @@ def main(args=None) -> int:
     argv = list(sys.argv[1:] if args is None else args)
     ap = build_arg_parser()
     ns = ap.parse_args(remove_ros_args(['rfpt-record'] + argv)[1:])
-    from rfpt_controller.cliutil import output_path_problem
+    from rfpt_common.cliutil import output_path_problem
 
     problem = output_path_problem(ns.summary_json, ns.overwrite) if ns.summary_json else ''
     if problem:

@@ -33,11 +33,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
-from . import cdr
-from .mcap_io import RecordingReader, TruncatedRecordingWarning
-from rfpt_controller.node_params import bench_ros_args, normalize_namespace
+from rfpt_common import cdr
+from rfpt_record.mcap_io import RecordingReader, TruncatedRecordingWarning
+from rfpt_common.node_params import bench_ros_args, normalize_namespace
 
-from .recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, _import_type, bench_name, header_stamp_ns
+from rfpt_record.recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, _import_type, bench_name, header_stamp_ns
 
 #: A message may go out this much before its due time (saves a sleep per message at 1 kHz).
 EARLY_NS = 300_000
@@ -66,7 +66,7 @@ def replay_topic_name(recorded: str, recorded_namespace: str) -> str:
     Bench topics become relative (``/b1/joint_states`` recorded under ``/b1`` → ``joint_states``,
     resolved under the replay node's namespace); ``/diagnostics`` and ``/clock`` stay absolute
     (``/clock`` goes to the bench's clock through the ``/clock:=NS/clock`` remap of
-    :func:`rfpt_controller.node_params.bench_ros_args`); topics outside the recorded namespace too.
+    :func:`rfpt_common.node_params.bench_ros_args`); topics outside the recorded namespace too.
     """
     base = bench_name(recorded, recorded_namespace)
     if base in GLOBAL_TOPICS or (base == recorded and recorded_namespace.strip('/')):

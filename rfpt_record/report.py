@@ -34,10 +34,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rfpt_controller.cliutil import interruptible
+from rfpt_common.cliutil import interruptible
 from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
 
-from .mcap_io import TruncatedRecordingWarning, read_joint_state_columns, read_metadata
+from rfpt_record.mcap_io import TruncatedRecordingWarning, read_joint_state_columns, read_metadata
 
 #: Stamps below this are simulated time counted from 0 (lockstep); above, wall-clock time.
 SIM_TIME_LIMIT_NS = 10 ** 15  # ~11.6 days
@@ -116,7 +116,7 @@ def bench_namespace(path: str, metadata: dict | None = None) -> str:
     ReportError
         The file holds several benches and no recorded namespace says which.
     """
-    from .mcap_io import RecordingReader
+    from rfpt_record.mcap_io import RecordingReader
 
     meta = read_metadata(path) if metadata is None else metadata
     ns = meta.get('recorder', {}).get('namespace')

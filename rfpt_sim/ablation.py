@@ -18,8 +18,8 @@ import numpy as np
 
 from rfpt_controller.params import CONTROLLER_PARAMS
 
-from .experiment import ExperimentConfig, parallel_map, run_experiment
-from .params import CATALOGUE_PLANT, PLANT_PARAMS
+from rfpt_sim.experiment import ExperimentConfig, parallel_map, run_experiment
+from rfpt_sim.params import CATALOGUE_PLANT, PLANT_PARAMS
 
 _C = CATALOGUE_PLANT
 _NOM = PLANT_PARAMS.defaults()

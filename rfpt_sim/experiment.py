@@ -19,17 +19,17 @@ import numpy as np
 
 from rfpt_controller.controller import RfptController
 from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
-from rfpt_controller.cliutil import closest_name, interruptible, output_path_problem
+from rfpt_common.cliutil import closest_name, interruptible, output_path_problem
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS, divergence_warnings
-from rfpt_controller.paramspec import ParamError, load_ros_params_yaml
+from rfpt_common.paramspec import ParamError, load_ros_params_yaml
 
-from .params import PLANT_PARAMS, SIM_NODE_PARAMS
+from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
 
 #: Run length limits [s]: shorter has no scoring window worth the name (10 steps at 1 kHz), longer
 #: than an hour is a typo (memory for the series grows with it).
 MIN_SECONDS = 0.01
 MAX_SECONDS = 3600.0
-from .plant import GearMotorPlant
+from rfpt_sim.plant import GearMotorPlant
 
 #: Columns of the time series written by ``--out`` (units in the names).
 SERIES_COLUMNS = ('t_s', 'q_N_rad', 'q_meas_rad', 'q_true_rad', 'e_rad', 'qd_N_rad_s', 'qd_S_rad_s',

@@ -58,10 +58,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from rfpt_controller.paramspec import ParamError, ParamTable, load_ros_params_yaml, to_ros_params_yaml
+from rfpt_common.paramspec import ParamError, ParamTable, load_ros_params_yaml, to_ros_params_yaml
 
-from .params import PLANT_PARAMS
-from .plant import GearMotorPlant
+from rfpt_sim.params import PLANT_PARAMS
+from rfpt_sim.plant import GearMotorPlant
 
 PROG = 'rfpt-fit-plant'
 
@@ -461,7 +461,7 @@ def fit_plant(runs: Sequence[RunData], fit: Sequence[str] | None = None, base: M
     ------
     FitError
         A run is unusable, or a name cannot be fitted.
-    rfpt_controller.paramspec.ParamError
+    rfpt_common.paramspec.ParamError
         A bad base value.
     """
     t_start, cpu_start = time.perf_counter(), time.process_time()
@@ -643,7 +643,7 @@ def load_bag(path: str, window: tuple[float, float] | None = None) -> RunData:
 def write_params_yaml(path: str, plant: Mapping[str, Any], header: Sequence[str] = ()) -> None:
     """A ``sim:`` ROS 2 parameter file with the plant's physical parameters (not :data:`PER_RUN`).
 
-    The body comes from the project's generator (:func:`rfpt_controller.paramspec.to_ros_params_yaml`);
+    The body comes from the project's generator (:func:`rfpt_common.paramspec.to_ros_params_yaml`);
     its "generated from the spec" comment lines are replaced by ``header``.
     """
     table = ParamTable('Plant fitted by rfpt-fit-plant', [s for s in PLANT_PARAMS.specs if s.name not in PER_RUN])

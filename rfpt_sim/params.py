@@ -9,7 +9,7 @@ import argparse
 import math
 import os
 
-from rfpt_controller.paramspec import ParamSpec, ParamTable, markdown_table, to_ros_params_yaml
+from rfpt_common.paramspec import ParamSpec, ParamTable, markdown_table, to_ros_params_yaml
 
 P = ParamSpec
 

@@ -9,7 +9,7 @@ import math
 import random
 from typing import Any, Mapping
 
-from .params import PLANT_PARAMS
+from rfpt_sim.params import PLANT_PARAMS
 
 
 def h_bridge_voltage(pwm: float, supply_v: float, pwm_max: float, dead_zone_pwm: float) -> float:
@@ -82,10 +82,10 @@ class GearMotorPlant:
 
         Raises
         ------
-        rfpt_controller.paramspec.ParamError
+        rfpt_common.paramspec.ParamError
             A bad value or a read-only parameter; nothing is changed.
         """
-        from rfpt_controller.paramspec import ParamError
+        from rfpt_common.paramspec import ParamError
 
         for name in changes:
             if name in PLANT_PARAMS and PLANT_PARAMS[name].read_only:

@@ -29,13 +29,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_PUB_QOS, LOOP_QOS, stamp_to_ns
-from rfpt_controller.fast_loop_node import DirectSubscription, run_loop_node
-from rfpt_controller.looptrace import LoopTrace
-from rfpt_record.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
-from rfpt_controller.node_params import ValidatedParams, declare_tables, diagnostic_status_name, handle_help
+from rfpt_common.fast_loop import DirectSubscription, run_loop_node
+from rfpt_common.looptrace import LoopTrace
+from rfpt_common.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
+from rfpt_common.node_params import ValidatedParams, declare_tables, diagnostic_status_name, handle_help
 
-from .params import PLANT_PARAMS, SIM_NODE_PARAMS
-from .plant import GearMotorPlant
+from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
+from rfpt_sim.plant import GearMotorPlant
 
 
 def ns_to_time(ns: int) -> Time:

@@ -28,10 +28,10 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from rfpt_bridge import fw_core  # noqa: E402
 from rfpt_bridge.bridge_node import LatencyHistogram, start_bridge_process  # noqa: E402
-from rfpt_bridge.emulator_node import ByteFaulter, start_emulator_process  # noqa: E402
+from rfpt_bridge.emulator import ByteFaulter, start_emulator_process  # noqa: E402
 from rfpt_controller.controller_node import LOOP_QOS  # noqa: E402
-from rfpt_controller.fast_loop_node import DirectSubscription  # noqa: E402
-from rfpt_record.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
+from rfpt_common.fast_loop import DirectSubscription  # noqa: E402
+from rfpt_common.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
 
 if not fw_core.default_library_path().is_file():
     pytest.skip('librfpt_fw.so not built (./scripts/build-firmware-host.sh)', allow_module_level=True)
@@ -530,7 +530,7 @@ class TestLifecycle:
     """The bridge as a managed node, driven like rfpt-run (and ``ros2 lifecycle set``) drive it."""
 
     def test_configure_activate_deactivate(self, managed_rig, controller):
-        from rfpt_sim.run_node import LifecycleClient
+        from rfpt_tools.run import LifecycleClient
 
         ctl = controller
         ctx = rclpy.context.Context()
@@ -609,7 +609,7 @@ def _drive_board(offsets_us, pwms):
     import tty
 
     from rfpt_bridge import protocol as P
-    from rfpt_bridge.emulator_node import BoardEmulator, FaultConfig
+    from rfpt_bridge.emulator import BoardEmulator, FaultConfig
 
     emu = BoardEmulator({'spring_enabled': True}, faults=FaultConfig(seed=3), log=lambda _s: None)
     emu.port.open()
@@ -697,8 +697,8 @@ def test_emulated_board_reports_the_plants_edge_velocity():
 
 def test_process_helpers_validate_before_starting(tmp_path):
     from rfpt_bridge.bridge_node import bridge_command
-    from rfpt_bridge.emulator_node import emulator_command, main as emulator_main
-    from rfpt_controller.paramspec import ParamError
+    from rfpt_bridge.emulator import emulator_command, main as emulator_main
+    from rfpt_common.paramspec import ParamError
 
     with pytest.raises(ParamError):
         emulator_command({'inertia_kg_m2': -1.0}, str(tmp_path / 'tty'))

@@ -5,7 +5,7 @@ import pytest
 from rfpt_controller.controller import RfptController
 from rfpt_controller.delay import CommandDelayEstimator
 from rfpt_controller.params import CONTROLLER_PARAMS
-from rfpt_controller.paramspec import ParamError
+from rfpt_common.paramspec import ParamError
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
 from rfpt_sim.params import PLANT_PARAMS
 from rfpt_sim.plant import GearMotorPlant

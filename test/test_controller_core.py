@@ -8,7 +8,7 @@ from rfpt_controller.controller import RfptController
 from rfpt_controller.deformation import deform
 from rfpt_controller.estimator import BackwardDifferenceEstimator, tustin_lowpass_coefficients
 from rfpt_controller.kinematic import KinematicBlock
-from rfpt_controller.paramspec import ParamError
+from rfpt_common.paramspec import ParamError
 from rfpt_controller.trajectory import CosineTrajectory
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from rfpt_controller.controller import RfptController
-from rfpt_controller.stampguard import ACCEPT, DUPLICATE, JUMP, REORDERED, RESYNC, StampGuard
+from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, REORDERED, RESYNC, StampGuard
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
 from rfpt_sim.plant import GearMotorPlant
 
@@ -291,7 +291,7 @@ def test_far_future_stamp_does_not_wedge_the_controller(foreign):
 def test_live_realtime_loop_outlives_a_far_future_stamp_and_a_burst(foreign):
     """Done-when: a realtime loop fed a far-future joint state, a far-future -255 command and 50 ms
     of 999 rad by a foreign publisher ends normally and tracks within its usual e_max after."""
-    from rfpt_sim.run_node import run_closed_loop
+    from rfpt_tools.run import run_closed_loop
 
     cfg = ExperimentConfig(seconds=8.0, window=(6.0, 8.0))
     res = {}
@@ -347,7 +347,7 @@ def test_live_realtime_loop_outlives_a_far_future_stamp_and_a_burst(foreign):
 # ---------------------------------------------------------------------------- files
 def _bag(path, n=2000, chunk=4096):
     """A recording with many chunks: joint states stamped k ms, position k."""
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     from rfpt_record.mcap_io import McapRecorder
 
     with McapRecorder(str(path), chunk_size_bytes=chunk, fsync=False) as rec:
@@ -402,7 +402,7 @@ def test_corrupt_chunk_costs_that_chunk_only_and_names_the_range(tmp_path, where
 
 def _run_bag(path, seconds=2.0, chunk=8192):
     """A recording of an offline run with the topics the tools read (no ROS)."""
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     from rfpt_record.mcap_io import McapRecorder
 
     ctrl, plant = RfptController(), GearMotorPlant()
@@ -635,7 +635,7 @@ def test_sigstop_of_the_controller_then_sigint_and_sigterm_end_the_nodes_cleanly
     ctrl = _start('rfpt_controller.controller_node', '-p', 'deformation_start_step:=0')
     # judged on the stamps (a loaded host delays this process's callbacks, not the stamps); the
     # errors come through rfpt-run's collector (raw takes: it keeps up at 1 kHz on a loaded host)
-    from rfpt_sim.run_node import InternalsCollector
+    from rfpt_tools.run import InternalsCollector
 
     collector = InternalsCollector(reliable=True)
     ctx = rclpy.context.Context()

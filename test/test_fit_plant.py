@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rfpt_controller.params import CONTROLLER_PARAMS
-from rfpt_controller.paramspec import load_ros_params_yaml
+from rfpt_common.paramspec import load_ros_params_yaml
 from rfpt_record.mcap_io import McapRecorder
 from rfpt_sim import experiment, fit_plant
 from rfpt_sim.experiment import ExperimentConfig, run_experiment

@@ -63,7 +63,7 @@ def test_model_signal_is_published_and_read_only():
     c, _ = closed_loop(0.2)
     labels, values = c.internal_labels(), c.internal_values()
     assert values[labels.index('qdd_model_rad_s2')] == c.y_model == c.model_acceleration.qdd_rad_s2
-    from rfpt_controller.paramspec import ParamError
+    from rfpt_common.paramspec import ParamError
     with pytest.raises(ParamError, match='model_signal'):
         c.set_params({'model_signal': 'filtered_position'})
     assert CONTROLLER_PARAMS['model_signal'].paper == 'filtered_position'

@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
+from rfpt_common.packaging import EXECUTABLES
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-EXECUTABLES = ['controller', 'sim', 'run', 'experiment', 'param', 'record', 'replay', 'report', 'identify',
-               'bridge', 'emulator', 'bench', 'sweep', 'fit-plant']
 
 
 @pytest.fixture(scope='module')
@@ -55,7 +55,10 @@ def test_installed_executable_starts(install):
                          capture_output=True, text=True, timeout=60, env=env, cwd=install)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)['steps_run'] == 500
-    for exe in ('controller', 'sim', 'run', 'param'):
+    for exe in EXECUTABLES:
+        # Every installed executable imports and answers --help with its usage on stdout (exit 0):
+        # an import error, a missing entry point or a crash before argument parsing all fail here.
         h = subprocess.run([str(install / 'lib/rfpt_testbench' / exe), '--help'], capture_output=True, text=True,
                            timeout=60, env=env, cwd=install)
-        assert h.returncode == 0 or 'usage' in (h.stdout + h.stderr).lower() or 'ros' in h.stdout + h.stderr, exe
+        assert h.returncode == 0, (exe, h.returncode, h.stderr[-500:])
+        assert h.stdout.startswith('usage: '), (exe, h.stdout[:200])

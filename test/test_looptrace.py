@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from rfpt_controller.looptrace import LoopTrace, bridge_breakdown, loop_breakdown
+from rfpt_common.looptrace import LoopTrace, bridge_breakdown, loop_breakdown
 
 
 def test_disabled_trace_records_nothing(tmp_path):
@@ -72,7 +72,7 @@ def test_bridge_breakdown_joins_board_bridge_controller():
 @pytest.mark.timeout(120)
 def test_realtime_run_reports_the_latency_legs():
     from rfpt_sim.experiment import ExperimentConfig
-    from rfpt_sim.run_node import run_closed_loop
+    from rfpt_tools.run import run_closed_loop
 
     res = run_closed_loop(ExperimentConfig(seconds=1.5), 'realtime', int(os.environ['ROS_DOMAIN_ID']),
                           progress=False, trace=True)

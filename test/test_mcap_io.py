@@ -27,7 +27,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from rfpt_record import cdr, msgdefs
+from rfpt_common import cdr, msgdefs
 from rfpt_record.mcap_io import (LEGACY_LOG_TIME_CLOCK, LOG_TIME_CLOCK, RECORDING_METADATA_NAME,
                                  ROSBAG2_METADATA_NAME, McapRecorder,
                                  RecordingError, RecordingReader, TruncatedRecordingWarning,

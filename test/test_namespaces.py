@@ -35,7 +35,7 @@ def test_two_namespaced_lockstep_benches_on_one_domain_match_offline(tmp_path):
     ns_a, ns_b = f'/b1_{tag}', f'/b2_{tag}'
     bag = tmp_path / 'b2.mcap'
     env = dict(os.environ, PYTHONUNBUFFERED='1')
-    common = [sys.executable, '-m', 'rfpt_sim.run_node', '--mode', 'lockstep', '--seconds', str(SECONDS),
+    common = [sys.executable, '-m', 'rfpt_tools.run', '--mode', 'lockstep', '--seconds', str(SECONDS),
               '--no-progress', '--json']
     procs = {
         'a': subprocess.Popen(common + ['--namespace', ns_a], cwd=REPO, env=env, stdout=subprocess.PIPE,
@@ -83,7 +83,7 @@ def test_replay_into_another_namespace_and_report_finds_the_bench(tmp_path):
     to /b3, /diagnostics stays global; the report finds /b1 from the recording's metadata."""
     import rclpy
 
-    from rfpt_controller.node_params import bench_ros_args
+    from rfpt_common.node_params import bench_ros_args
     from rfpt_record.mcap_io import McapRecorder
     from rfpt_record.replay_node import ReplayNode, replay_topic_name
     from rfpt_record.report import bench_namespace

@@ -23,7 +23,7 @@ from rfpt_controller.controller import RfptController  # noqa: E402
 from rfpt_controller.controller_node import LOOP_QOS, RECORD_QOS, stamp_to_ns  # noqa: E402
 from rfpt_sim.experiment import ExperimentConfig, run_experiment  # noqa: E402
 from rfpt_sim.plant import GearMotorPlant  # noqa: E402
-from rfpt_sim.run_node import run_closed_loop  # noqa: E402
+from rfpt_tools.run import run_closed_loop  # noqa: E402
 from rfpt_sim.sim_node import ns_to_time  # noqa: E402
 
 PY = sys.executable
@@ -244,7 +244,7 @@ def test_stale_zero_command_never_answers_a_sim_time_step():
     from rclpy.parameter import Parameter
 
     from rfpt_controller.controller_node import ControllerNode
-    from rfpt_record.cdr import decode_joint_state
+    from rfpt_common.cdr import decode_joint_state
 
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)

@@ -10,8 +10,10 @@ import pathlib
 import sys
 import xml.etree.ElementTree as ET
 
+from rfpt_common.packaging import PYTHON_PACKAGES
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-OWN = {'rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record', 'conftest'}
+OWN = set(PYTHON_PACKAGES) | {'conftest'}
 
 #: import name -> rosdep key
 ROSDEP_KEYS = {
@@ -61,7 +63,7 @@ def declared():
 
 
 def test_every_import_is_declared_in_package_xml():
-    runtime_files = [p for d in ('rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record', 'launch')
+    runtime_files = [p for d in (*PYTHON_PACKAGES, 'launch')
                      for p in (ROOT / d).rglob('*.py')]
     test_files = list((ROOT / 'test').rglob('*.py'))
     deps = declared()
@@ -81,7 +83,7 @@ def test_every_import_is_declared_in_package_xml():
     used = {ROSDEP_KEYS[m] for m in runtime | tests if m in ROSDEP_KEYS}
     extra = sorted(k for k in run_keys | deps.get('test_depend', set()) if k not in used)
     # python3-pytest-timeout: a pytest plugin (used through pytest, not imported); std_msgs: its
-    # share/std_msgs/msg/Header.msg is read by rfpt_record.msgdefs for the MCAP schemas
+    # share/std_msgs/msg/Header.msg is read by rfpt_common.msgdefs for the MCAP schemas
     assert extra == ['python3-pytest-timeout', 'std_msgs'], extra
 
 

@@ -4,7 +4,7 @@ import math
 import pytest
 
 from rfpt_controller.params import CONTROLLER_PARAMS
-from rfpt_controller.paramspec import ParamError, ParamSpec, load_ros_params_yaml
+from rfpt_common.paramspec import ParamError, ParamSpec, load_ros_params_yaml
 from rfpt_sim.params import PLANT_PARAMS, generated_files
 
 
@@ -178,7 +178,7 @@ def test_node_under_a_namespace_takes_the_shipped_file(tmp_path):
 
 @pytest.mark.parametrize('key', ['controller', '/controller', '/**/controller', '/bench2/controller'])
 def test_params_file_readers_accept_old_and_new_section_keys(tmp_path, key):
-    from rfpt_controller.paramspec import node_section_key
+    from rfpt_common.paramspec import node_section_key
 
     f = tmp_path / 'p.yaml'
     f.write_text(f'{key}:\n  ros__parameters:\n    steps: 1\n    a_c: 2.5e-07\n'
@@ -206,7 +206,7 @@ def test_namespaced_node_diagnostics_period_and_param_dump(tmp_path):
     from rclpy.parameter import Parameter
 
     from rfpt_controller.controller_node import ControllerNode
-    from rfpt_controller.node_params import diagnostic_status_name
+    from rfpt_common.node_params import diagnostic_status_name
 
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, args=['--ros-args', '-r', '__ns:=/t14dump', '-p', 'lambda_per_s:=11.0'])
@@ -220,7 +220,7 @@ def test_namespaced_node_diagnostics_period_and_param_dump(tmp_path):
         assert node.diag_timer.timer_period_ns == 500_000_000
         (res,) = node.set_parameters([Parameter('diagnostics_period_s', Parameter.Type.DOUBLE, 0.2)])
         assert res.successful and node.diag_timer.timer_period_ns == 200_000_000
-        proc = subprocess.run([sys.executable, '-m', 'rfpt_controller.param_tool_node', '--namespace', '/t14dump',
+        proc = subprocess.run([sys.executable, '-m', 'rfpt_tools.param_tool', '--namespace', '/t14dump',
                                'dump', 'controller', '--timeout', '20'], capture_output=True, text=True, timeout=60)
         assert proc.returncode == 0, proc.stderr
     finally:

@@ -205,7 +205,7 @@ def test_catalogue_set_is_valid_and_gives_the_first_plant_back():
 
 
 def test_backlash_without_an_output_mass_is_rejected_and_changes_nothing():
-    from rfpt_controller.paramspec import ParamError
+    from rfpt_common.paramspec import ParamError
 
     plant = catalogue_plant()
     with pytest.raises(ParamError, match='output_inertia_kg_m2'):

@@ -191,7 +191,7 @@ class Collector:
 
 def recorder_statuses(raw_diagnostics):
     """name → {key: value} of the recorders' statuses in raw /diagnostics messages."""
-    from rfpt_record import cdr
+    from rfpt_common import cdr
 
     out = []
     for data in raw_diagnostics:
@@ -482,7 +482,7 @@ def test_sigint_leaves_complete_file_with_summary_and_metadata(live):
 
 def test_report_indices_equal_live_messages_and_offline_run(live, tmp_path):
     from rfpt_controller.indices import default_window, tracking_indices
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     from rfpt_sim.experiment import ExperimentConfig, run_experiment
 
     out_dir = tmp_path / 'report'
@@ -570,7 +570,7 @@ def test_replay_fast_with_clock(live):
     clock = collector.take('/clock')
     original, _ = _messages_by_topic(live['bag'], ['/rfpt/internals'])
     want = [m.data for m in original['/rfpt/internals']]
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     clock_ns = [cdr.decode_clock(c).stamp_ns for c in clock]
     assert f'{len(want)} messages' in proc.stdout and f'{STEPS} /clock' in proc.stdout
     # --fast has no flow control; this subscriber's deep history takes the burst, but a sample lost in
@@ -634,7 +634,7 @@ def test_unwritable_output_is_a_clear_error(path, text):
 
 def test_canonicalizer_matches_exact_encoder_on_padded_raw_bytes():
     """rmw-style buffers (garbage padding, trailing bytes) → the exact CDR of the same message."""
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     from rfpt_record.recorder_node import JointStateCanonicalizer
 
     rng = np.random.default_rng(7)
@@ -707,7 +707,7 @@ def test_recorder_node_in_process_api(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
 
     from rfpt_controller.controller_node import LOOP_QOS
-    from rfpt_record import cdr
+    from rfpt_common import cdr
     from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
     from rfpt_record.recorder_node import RecorderNode
     from sensor_msgs.msg import JointState
@@ -763,7 +763,7 @@ def test_outputs_of_earlier_runs_are_kept_without_overwrite(live, tmp_path):
     kept = tmp_path / 'summary.json'
     kept.write_text('{"mine": 1}')
     for args in (['rfpt_record.recorder_node', '-o', str(tmp_path / 'x.mcap'), '--summary-json', str(kept)],
-                 ['rfpt_bridge.emulator_node', '--link', str(tmp_path / 'tty'), '--summary-file', str(kept)]):
+                 ['rfpt_bridge.emulator', '--link', str(tmp_path / 'tty'), '--summary-file', str(kept)]):
         proc = subprocess.run([sys.executable, '-m'] + args, cwd=REPO, capture_output=True, text=True, timeout=60)
         assert proc.returncode == 2 and 'exists' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
     assert kept.read_text() == '{"mine": 1}'

@@ -3,7 +3,7 @@ import os
 import subprocess
 import sys
 
-from rfpt_sim.run_node import child_error_line
+from rfpt_tools.run import child_error_line
 
 
 def test_child_error_line_picks_the_last_error(tmp_path):
@@ -22,7 +22,7 @@ def test_child_error_line_picks_the_last_error(tmp_path):
 
 def test_rfpt_run_relays_the_emulators_own_message(tmp_path):
     env = dict(os.environ, RFPT_FW_LIB=str(tmp_path / 'no' / 'librfpt_fw.so'))
-    proc = subprocess.run([sys.executable, '-m', 'rfpt_sim.run_node', '--plant', 'emulator', '--mode', 'realtime',
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_tools.run', '--plant', 'emulator', '--mode', 'realtime',
                            '--seconds', '1', '--no-progress'], env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1
     lines = [line for line in proc.stderr.splitlines() if line.startswith('rfpt-run: error:')]

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from rfpt_controller.paramspec import ParamError
-from rfpt_sim import bench, sweep
+from rfpt_common.paramspec import ParamError
+from rfpt_tools import bench, sweep
 
 
 def test_sweep_grid_table_heatmap_and_best(tmp_path, capsys):

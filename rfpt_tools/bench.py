@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from rfpt_controller.cliutil import interruptible
+from rfpt_common.cliutil import interruptible
 
 
 def _percentiles(samples_ns) -> dict:
@@ -157,7 +157,7 @@ def bench_offline(seconds: float = 40.0) -> dict:
 def bench_lockstep(seconds: float, domain_id: int) -> dict:
     """(c) controller + simulator nodes over DDS in lockstep: real-time factor of the loop."""
     from rfpt_sim.experiment import ExperimentConfig
-    from rfpt_sim.run_node import run_closed_loop
+    from rfpt_tools.run import run_closed_loop
 
     cfg = ExperimentConfig(seconds=seconds)
     cfg.plant['spring_enabled'] = True
@@ -169,7 +169,7 @@ def bench_lockstep(seconds: float, domain_id: int) -> dict:
 def bench_realtime(seconds: float, domain_id: int) -> dict:
     """(d) the realtime 1 kHz loop over DDS: latency and deadline misses."""
     from rfpt_sim.experiment import ExperimentConfig
-    from rfpt_sim.run_node import run_closed_loop
+    from rfpt_tools.run import run_closed_loop
 
     cfg = ExperimentConfig(seconds=seconds)
     res = run_closed_loop(cfg, 'realtime', domain_id, progress=False)
@@ -182,7 +182,7 @@ def bench_realtime(seconds: float, domain_id: int) -> dict:
 def bench_emulator(seconds: float, domain_id: int) -> dict:
     """(g) emulated board + bridge in real time, then lockstep of the same configuration (peer)."""
     from rfpt_sim.experiment import ExperimentConfig
-    from rfpt_sim.run_node import run_closed_loop
+    from rfpt_tools.run import run_closed_loop
 
     def config():
         cfg = ExperimentConfig(seconds=seconds)
@@ -275,7 +275,7 @@ def main(args=None) -> int:
         out.update(bench_offline())
     if 'executors' in parts:
         log('[bench] executors: echo round trip, SingleThreaded vs Events vs direct wait set ...')
-        from .echo_node import bench_executors
+        from rfpt_tools.bench_echo import bench_executors
 
         out.update(bench_executors(ns.domain_id))
     if 'lockstep' in parts:
@@ -287,7 +287,7 @@ def main(args=None) -> int:
         out.update(bench_realtime(ns.realtime_seconds, ns.domain_id))
     if 'recorder' in parts:
         try:
-            from rfpt_record.recorder_bench_node import bench_recorder
+            from rfpt_tools.bench_recorder import bench_recorder
         except ImportError:
             out['recorder'] = None
         else:

@@ -22,7 +22,7 @@ class DirectSubscription:
     msg_type, topic, qos
         As for ``Node.create_subscription``.
     raw : bool
-        :meth:`take` returns the serialized CDR bytes (decode with ``rfpt_record.cdr``: ~9 µs for
+        :meth:`take` returns the serialized CDR bytes (decode with ``rfpt_common.cdr``: ~9 µs for
         a JointState instead of ~30 µs for rclpy's message conversion).
     """
 
@@ -72,7 +72,7 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
     ----------
     make_node : callable
         Builds the node (after ``rclpy.init``); the node has ``run()`` (returns an exit code or
-        None) and may raise :class:`rfpt_controller.node_params.StartupParamError`.
+        None) and may raise :class:`rfpt_common.node_params.StartupParamError`.
     prog : str
         Program name for error messages.
     loop_subs : iterable of str
@@ -102,7 +102,7 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from .node_params import StartupParamError
+    from rfpt_common.node_params import StartupParamError
 
     def spin(executor):
         try:

@@ -22,7 +22,7 @@ def bench_recorder(domain_id: int, seconds: float = 10.0) -> dict:
 
     from rfpt_controller.controller_node import LOOP_QOS, RECORD_QOS
 
-    from .cdr import encode_joint_state_fields
+    from rfpt_common.cdr import encode_joint_state_fields
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

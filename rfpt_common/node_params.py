@@ -12,8 +12,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
-from .cliutil import closest_name
-from .paramspec import ParamError, ParamSpec, ParamTable
+from rfpt_common.cliutil import closest_name
+from rfpt_common.paramspec import ParamError, ParamSpec, ParamTable
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}

@@ -7,7 +7,7 @@ Traffic stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless s
 ``ROS_DOMAIN_ID`` (``--domain-id``, else the environment, else 42).
 
 ``--namespace /b1`` puts the whole bench under ``/b1`` (every node started with
-:func:`rfpt_controller.node_params.bench_ros_args`: ``__ns:=/b1`` and ``/clock:=/b1/clock``), so
+:func:`rfpt_common.node_params.bench_ros_args`: ``__ns:=/b1`` and ``/clock:=/b1/clock``), so
 several benches run side by side on one domain without mixing. In lockstep every node that consumes
 the sim's clock (controller, recorder) runs with ``use_sim_time``; the sim is the clock.
 """
@@ -28,12 +28,12 @@ import time
 import numpy as np
 
 from rfpt_controller.indices import tracking_indices
-from rfpt_controller.node_params import bench_ros_args, normalize_namespace
+from rfpt_common.node_params import bench_ros_args, normalize_namespace
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
-from rfpt_controller.paramspec import ParamError, to_ros_params_yaml
+from rfpt_common.paramspec import ParamError, to_ros_params_yaml
 
-from .experiment import add_experiment_arguments, config_from_args
-from .params import PLANT_PARAMS, SIM_NODE_PARAMS
+from rfpt_sim.experiment import add_experiment_arguments, config_from_args
+from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
 
 DEFAULT_DOMAIN_ID = 42
 
@@ -73,7 +73,7 @@ class InternalsCollector:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         from rfpt_controller.controller_node import RECORD_QOS
-        from rfpt_controller.fast_loop_node import DirectSubscription
+        from rfpt_common.fast_loop import DirectSubscription
 
         self._rclpy = rclpy
         self._ctx = rclpy.context.Context()
@@ -94,7 +94,7 @@ class InternalsCollector:
     def _loop(self) -> None:
         import struct
 
-        from rfpt_record.cdr import decode_joint_state
+        from rfpt_common.cdr import decode_joint_state
 
         take = self.sub.take
         stamp_at = struct.Struct('<iI').unpack_from
@@ -126,7 +126,7 @@ class InternalsCollector:
 
     def last_value(self, label: str) -> float | None:
         """The labelled internal of the newest message (None if none arrived or no such label)."""
-        from rfpt_record.cdr import decode_joint_state
+        from rfpt_common.cdr import decode_joint_state
 
         if self._last is None:
             return None
@@ -218,8 +218,8 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
 
     ``trace`` (realtime; sim or emulator): the nodes (and the emulated board) time-stamp every
     step and the result gets ``latency_breakdown_us``, the command latency split into its legs
-    (docs/TIMING.md; :func:`~rfpt_controller.looptrace.loop_breakdown`,
-    :func:`~rfpt_controller.looptrace.bridge_breakdown`).
+    (docs/TIMING.md; :func:`~rfpt_common.looptrace.loop_breakdown`,
+    :func:`~rfpt_common.looptrace.bridge_breakdown`).
 
     ``namespace``: the bench's ROS namespace (``'/b1'``; default the root namespace).
 
@@ -246,7 +246,7 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     if timeout_s is None:
         timeout_s = 60.0 + (4.0 if mode == 'lockstep' else 2.0) * cfg.seconds
     if record:
-        from rfpt_controller.cliutil import output_path_problem
+        from rfpt_common.cliutil import output_path_problem
 
         problem = output_path_problem(record, overwrite)
         if problem:
@@ -415,12 +415,12 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     else:
         out['lockstep_retries'] = sim_summary['retries']
     if trace and plant == 'sim' and mode == 'realtime':
-        from rfpt_controller.looptrace import loop_breakdown
+        from rfpt_common.looptrace import loop_breakdown
 
         with np.load(os.path.join(tmp, 'sim-trace.npz')) as ps, np.load(os.path.join(tmp, 'controller-trace.npz')) as cs:
             out['latency_breakdown_us'] = loop_breakdown(dict(ps), dict(cs))
     elif trace and plant == 'emulator':
-        from rfpt_controller.looptrace import bridge_breakdown
+        from rfpt_common.looptrace import bridge_breakdown
 
         with np.load(os.path.join(tmp, 'board-trace.npz')) as gs, \
                 np.load(os.path.join(tmp, 'bridge-trace.npz')) as bs, \
@@ -440,7 +440,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
 def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace=False):
     """Emulated board (optional) and serial bridge processes in place of the simulator node."""
     from rfpt_bridge.bridge_node import start_bridge_process
-    from rfpt_bridge.emulator_node import start_emulator_process
+    from rfpt_bridge.emulator import start_emulator_process
 
     emu = None
     if plant == 'emulator':
@@ -594,7 +594,7 @@ def main(args=None) -> int:
             d = os.path.dirname(os.path.abspath(ns.record))
             os.makedirs(d, exist_ok=True)
         if ns.record:
-            from rfpt_controller.cliutil import output_path_problem
+            from rfpt_common.cliutil import output_path_problem
 
             problem = output_path_problem(ns.record, ns.overwrite)
             if problem and 'does not exist' not in problem:   # a missing directory is created

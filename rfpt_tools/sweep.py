@@ -21,12 +21,12 @@ import os
 import sys
 import time
 
-from rfpt_controller.cliutil import closest_name, interruptible, output_path_problem
+from rfpt_common.cliutil import closest_name, interruptible, output_path_problem
 from rfpt_controller.params import CONTROLLER_PARAMS
-from rfpt_controller.paramspec import ParamError
+from rfpt_common.paramspec import ParamError
 
-from .experiment import ExperimentConfig, _ignore_sigint, _route, result_json, run_experiment
-from .params import PLANT_PARAMS
+from rfpt_sim.experiment import ExperimentConfig, _ignore_sigint, _route, result_json, run_experiment
+from rfpt_sim.params import PLANT_PARAMS
 
 METRICS = ('e_max', 'mu_e', 'sigma_e')
 
@@ -167,7 +167,7 @@ def write_heatmap(path: str, grid: list[tuple[str, list]], results: list[dict]) 
 @interruptible('rfpt-sweep')
 def main(args=None) -> int:
     """Entry point of ``rfpt-sweep``."""
-    from .experiment import add_experiment_arguments, config_from_args
+    from rfpt_sim.experiment import add_experiment_arguments, config_from_args
 
     ap = argparse.ArgumentParser(prog='rfpt-sweep', description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)

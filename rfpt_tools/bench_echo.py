@@ -1,6 +1,6 @@
 """Echo node for the executor comparison of ``rfpt-bench --only executors`` (joint_states → command).
 
-``python -m rfpt_sim.echo_node single|events|direct`` answers every ``rfpt/bench_ping`` with the same
+``python -m rfpt_tools.bench_echo single|events|direct`` answers every ``rfpt/bench_ping`` with the same
 bytes on ``rfpt/bench_pong``, served by rclpy's SingleThreadedExecutor, the experimental
 EventsExecutor, or the DirectSubscription loop the testbench nodes use.
 """
@@ -14,7 +14,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from rfpt_controller.controller_node import LOOP_QOS
-from rfpt_controller.fast_loop_node import DirectSubscription
+from rfpt_common.fast_loop import DirectSubscription
 
 
 def bench_executors(domain_id: int, n: int = 3000) -> dict:
@@ -24,9 +24,9 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
     import subprocess
     import time
 
-    from rfpt_record.cdr import encode_joint_state_fields
+    from rfpt_common.cdr import encode_joint_state_fields
 
-    from .bench import _percentiles
+    from rfpt_tools.bench import _percentiles
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -40,7 +40,7 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
     out = {}
     try:
         for kind in ('single', 'events', 'direct'):
-            proc = subprocess.Popen([sys.executable, '-m', 'rfpt_sim.echo_node', kind], env=env,
+            proc = subprocess.Popen([sys.executable, '-m', 'rfpt_tools.bench_echo', kind], env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             try:
                 # warm up until the echo answers: the subscription count alone is not enough, a

@@ -7,7 +7,7 @@ by ``scripts/build-firmware-host.sh`` and driven through :class:`rfpt_bridge.fw_
 and the motor behind it is :class:`rfpt_sim.plant.GearMotorPlant`.
 
 This is a plain process, not a ROS node (no rclpy): ``rfpt-emulator`` / ``ros2 run rfpt_testbench
-emulator`` / ``python -m rfpt_bridge.emulator_node``. It prints ``rfpt-emulator: port <slave>``
+emulator`` / ``python -m rfpt_bridge.emulator``. It prints ``rfpt-emulator: port <slave>``
 (and the link path) on stdout once the pseudo-terminal is up, then runs until SIGINT/SIGTERM or
 ``--seconds``, and prints a JSON summary (``rfpt-emulator: summary {...}``) at exit.
 
@@ -84,12 +84,12 @@ import tty
 from dataclasses import asdict, dataclass
 from typing import Deque, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
-from rfpt_controller.looptrace import LoopTrace
-from rfpt_controller.paramspec import ParamError
+from rfpt_common.looptrace import LoopTrace
+from rfpt_common.paramspec import ParamError
 from rfpt_sim.params import PLANT_PARAMS
 from rfpt_sim.plant import GearMotorPlant
 
-from .fw_core import FirmwareCore, FirmwareLibraryNotFound
+from rfpt_bridge.fw_core import FirmwareCore, FirmwareLibraryNotFound
 
 __all__ = ['FaultConfig', 'ByteFaulter', 'PtyPort', 'BoardEmulator', 'start_emulator_process',
            'wait_for_port', 'main']
@@ -433,7 +433,7 @@ class BoardEmulator:
         Write the board side of the loop trace here at :meth:`stop` (``.npz``, wall-clock ns:
         ``tick`` = emulated ``t_us``, when it was due, when it ran, when its bytes were written; ``rx`` = when
         bytes were fed to the firmware, and their offset into the interval), joined with
-        the bridge's and the controller's by :func:`rfpt_controller.looptrace.bridge_breakdown`.
+        the bridge's and the controller's by :func:`rfpt_common.looptrace.bridge_breakdown`.
     log : callable, optional
         ``log(str)`` for status lines; default print to stdout.
 
@@ -895,7 +895,7 @@ def emulator_command(plant_overrides: Optional[Mapping[str, object]] = None,
     """
     overrides = dict(plant_overrides or {})
     PLANT_PARAMS.validate(overrides)
-    cmd = [sys.executable, '-m', 'rfpt_bridge.emulator_node']
+    cmd = [sys.executable, '-m', 'rfpt_bridge.emulator']
     if link_path:
         cmd += ['--link', str(link_path)]
     for name, value in overrides.items():
@@ -1040,7 +1040,7 @@ def main(args=None) -> int:
     """Entry point of ``rfpt-emulator`` (``args``: argv list without the program name)."""
     ap = build_arg_parser()
     ns = ap.parse_args(sys.argv[1:] if args is None else args)
-    from rfpt_controller.cliutil import output_path_problem
+    from rfpt_common.cliutil import output_path_problem
 
     for opt, path in (('--link', ns.link), ('--port-file', ns.port_file), ('--summary-file', ns.summary_file)):
         # the link is replaced by a symlink and removed at exit: never do that to a user's file

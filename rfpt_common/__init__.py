@@ -1,0 +1,1 @@
+"""Common layer: parameter-spec machinery, the loop contract, exact CDR, small helpers."""

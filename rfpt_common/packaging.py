@@ -1,0 +1,29 @@
+"""The package's layout, declared once: its Python packages and its executables.
+
+``setup.py`` reads this file (without importing the package), the install-layout and
+package-dependency tests import it, so the list of executables and packages cannot drift.
+Plain Python, no imports.
+"""
+
+#: Python packages of the ``rfpt_testbench`` distribution, bottom layer first.
+PYTHON_PACKAGES = ('rfpt_common', 'rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record', 'rfpt_tools')
+
+#: ``ros2 run`` name -> ``module:function``. Each executable also gets an ``rfpt-`` console name
+#: (for the venv, where ros2cli is not installable).
+EXECUTABLES = {
+    'experiment': 'rfpt_sim.experiment:main',
+    'controller': 'rfpt_controller.controller_node:main',
+    'sim': 'rfpt_sim.sim_node:main',
+    'run': 'rfpt_tools.run:main',
+    'param': 'rfpt_tools.param_tool:main',
+    'record': 'rfpt_record.recorder_node:main',
+    'replay': 'rfpt_record.replay_node:main',
+    'report': 'rfpt_record.report:main',
+    'identify': 'rfpt_record.identify:main',
+    'bridge': 'rfpt_bridge.bridge_node:main',
+    'emulator': 'rfpt_bridge.emulator:main',
+    'bench': 'rfpt_tools.bench:main',
+    'sweep': 'rfpt_tools.sweep:main',
+    'fit-plant': 'rfpt_sim.fit_plant:main',
+    'protocol-bench': 'rfpt_bridge.protocol:main',
+}
