@@ -1,5 +1,5 @@
 # Serial bridge node (rfpt_bridge.bridge_node). Generated from the parameter spec; edit values, not names.
-# Regenerate: python -m rfpt_sim.params --write-config
+# Regenerate: python -m rfpt_tools.paramdocs --write-config
 /**/bridge:
   ros__parameters:
     # Serial port path of the Teensy; prefer the stable /dev/serial/by-id/usb-Teensyduino_USB_Serial_<serial>-if00 link (or the emulator link); any string (read-only)

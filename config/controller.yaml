@@ -1,5 +1,5 @@
 # RFPT controller (rfpt_controller). Generated from the parameter spec; edit values, not names.
-# Regenerate: python -m rfpt_sim.params --write-config
+# Regenerate: python -m rfpt_tools.paramdocs --write-config
 /**/controller:
   ros__parameters:
     # Control period; the loop is paced by the joint states [s]; float in [1e-05, 0.1] (read-only)

@@ -3,7 +3,7 @@
 # n = 2, n_a = n_b = 3, P(0) = 100 I, s = 3. Values that differ from the project's defaults
 # are marked 'paper'. Use: rfpt-experiment --params-file config/paper.yaml
 # RFPT controller (rfpt_controller). Generated from the parameter spec; edit values, not names.
-# Regenerate: python -m rfpt_sim.params --write-config
+# Regenerate: python -m rfpt_tools.paramdocs --write-config
 /**/controller:
   ros__parameters:
     # Control period; the loop is paced by the joint states [s]; float in [1e-05, 0.1] (read-only)

@@ -1,5 +1,5 @@
 # Gear-motor plant (rfpt_sim). Generated from the parameter spec; edit values, not names.
-# Regenerate: python -m rfpt_sim.params --write-config
+# Regenerate: python -m rfpt_tools.paramdocs --write-config
 /**/sim:
   ros__parameters:
     # Sample period: one joint state and one zero-order-held command per step [s]; float in [1e-05, 0.1] (read-only)

@@ -79,7 +79,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleNodeMixin, LifecycleState, T
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rfpt_controller.controller_node import LOOP_QOS, stamp_to_ns
+from rfpt_common.contract import COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
 from rfpt_common.looptrace import LoopTrace
 from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
@@ -833,10 +833,10 @@ class BridgeNode(LifecycleNode):
         self.stale_ns = int(values['command_stale_s'] * 1e9)
         self.arm_timeout_s = values['arm_timeout_s']
         self.summary_file = values['summary_file']
-        self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.js_pub = self.create_publisher(JointState, JOINT_STATES.name, JOINT_STATES.pub_qos.profile)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
         # loop topics as exact CDR (rfpt_common.cdr), like the controller and simulator nodes
-        self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS, raw=True)
+        self.command_sub = DirectSubscription(self, JointState, COMMAND.name, COMMAND.sub_qos.profile, raw=True)
         self.create_service(Trigger, '~/arm', self.arm_callback)
         self.create_service(Trigger, '~/disarm', self.disarm_callback)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)

@@ -7,8 +7,8 @@ changed at run time (``ros2 param set``) and take effect with the next command o
 """
 from __future__ import annotations
 
-import math
 
+from rfpt_common.facts import ENCODER_COUNTS_PER_REV, JOINT_NAME, TRAJECTORY_AMPLITUDE_RAD
 from rfpt_common.paramspec import ParamSpec, ParamTable
 
 P = ParamSpec
@@ -51,11 +51,11 @@ BRIDGE_PARAMS = ParamTable('Serial bridge node (rfpt_bridge.bridge_node)', [
       'ago than this is dropped (counted), never sent', min=0.0005, max=1.0),
     P('pwm_limit', int, 255, 'PWM', 'Commands whose rounded magnitude exceeds this are refused '
       '(counted, never sent); the MCU clamps to 255 on its own', min=0, max=255),
-    P('joint_name', str, 'motor', '', 'Joint name in joint_states; commands naming other joints '
+    P('joint_name', str, JOINT_NAME, '', 'Joint name in joint_states; commands naming other joints '
       'only are refused', read_only=True),
-    P('counts_per_rev', int, 8384, 'counts/rev', 'Quadrature counts per output revolution '
+    P('counts_per_rev', int, ENCODER_COUNTS_PER_REV, 'counts/rev', 'Quadrature counts per output revolution '
       '(FIT0185: 16 PPR x 131 x 4)', min=1, max=10_000_000, read_only=True),
-    P('initial_position_rad', float, 4.0 * math.pi, 'rad', 'Position at encoder count 0 (the MCU '
+    P('initial_position_rad', float, TRAJECTORY_AMPLITUDE_RAD, 'rad', 'Position at encoder count 0 (the MCU '
       'counts from 0 at boot; the run starts on the trajectory, q(0) = 4π)', min=-1e6, max=1e6,
       read_only=True),
     P('configure_on_start', bool, True, '', 'Lifecycle: configure at start (open the port; the board '

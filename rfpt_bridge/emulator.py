@@ -85,6 +85,7 @@ from dataclasses import asdict, dataclass
 from typing import Deque, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from rfpt_common.looptrace import LoopTrace
+from rfpt_common.realtime import reduce_timer_slack
 from rfpt_common.paramspec import ParamError
 from rfpt_sim.params import PLANT_PARAMS
 from rfpt_sim.plant import GearMotorPlant
@@ -396,16 +397,6 @@ class _DelayLine:
         self._q.clear()
 
 
-def _reduce_timer_slack() -> None:
-    """Ask Linux for 1 µs timer slack on this thread (default 50 µs) so sleeps end on time."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, ns
-    except (OSError, AttributeError):
-        pass
-
-
 class BoardEmulator:
     """Firmware core + plant + pseudo-terminal, ticked at 1 kHz (see the module docstring).
 
@@ -713,7 +704,7 @@ class BoardEmulator:
             self._stop.set()
 
     def _loop(self) -> None:
-        _reduce_timer_slack()
+        reduce_timer_slack()
         if self.rt_priority:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))

@@ -10,6 +10,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from rfpt_common.stats import percentile_summary
+
 #: At 1 kHz: ten minutes of loop, ~14 MB per table in memory; later steps are not traced.
 MAX_ROWS = 600_000
 
@@ -68,11 +70,7 @@ class LoopTrace:
 
 
 def _stats_us(delta_ns: np.ndarray) -> dict:
-    if delta_ns.size == 0:
-        return {'p50': float('nan'), 'p99': float('nan'), 'max': float('nan'), 'count': 0}
-    a = delta_ns / 1e3
-    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max()),
-            'count': int(a.size)}
+    return percentile_summary(delta_ns, scale=1e-3)
 
 
 def loop_breakdown(plant: Mapping[str, np.ndarray], controller: Mapping[str, np.ndarray]) -> dict:

@@ -153,16 +153,13 @@ class ValidatedParams:
                 table = self._table_of(p.name)
                 if table is None:
                     raise ParamError(p.name, 'not a parameter of this node')
-                spec = table[p.name]
-                if spec.read_only:
-                    raise ParamError(p.name, 'read-only (structural); set it at start-up')
-                changes[p.name] = spec.coerce(p.value)
+                changes[p.name] = table[p.name].coerce(p.value)
             merged = dict(self.values)
             merged.update(self.pending)
             for table in self.tables:
                 part = {k: v for k, v in changes.items() if k in table}
                 if part:
-                    merged.update(table.validate(part, base={k: merged[k] for k in table.names()}))
+                    merged.update(table.validate_change(part, {k: merged[k] for k in table.names()}))
             if self.extra_check is not None:
                 self.extra_check(changes, merged)
         except ParamError as exc:

@@ -24,6 +24,6 @@ EXECUTABLES = {
     'emulator': 'rfpt_bridge.emulator:main',
     'bench': 'rfpt_tools.bench:main',
     'sweep': 'rfpt_tools.sweep:main',
-    'fit-plant': 'rfpt_sim.fit_plant:main',
+    'fit-plant': 'rfpt_tools.fit_plant:main',
     'protocol-bench': 'rfpt_bridge.protocol:main',
 }

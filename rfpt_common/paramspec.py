@@ -221,6 +221,30 @@ class ParamTable:
                 raise ParamError(reason.split(':', 1)[0], reason.split(':', 1)[-1].strip())
         return out
 
+    def validate_change(self, changes: Mapping[str, Any], current: Mapping[str, Any]) -> dict:
+        """Validate a runtime change of a running configuration ``current``: the one read-only rule.
+
+        A read-only (structural) parameter may be "changed" to the value it has (a no-op, so a
+        whole parameter file can be re-applied); any other value is refused. Everything else as
+        :meth:`validate` on top of ``current``.
+
+        Returns
+        -------
+        dict
+            The complete, coerced new configuration.
+
+        Raises
+        ------
+        ParamError
+            Unknown name, bad value, a read-only parameter changed, or a failed cross-parameter
+            check. Nothing is changed.
+        """
+        for name, value in changes.items():
+            spec = self.by_name.get(name)
+            if spec is not None and spec.read_only and spec.coerce(value) != current[name]:
+                raise ParamError(name, 'read-only (structural); set it at start-up')
+        return self.validate(changes, base=current)
+
 
 def node_section_key(node_name: str, namespace: str = '') -> str:
     """Section key of a ROS 2 parameter file for a node: ``/**/name``, or ``/ns/name``.
@@ -327,7 +351,7 @@ def to_ros_params_yaml(node_name: str, table: ParamTable, values: Mapping[str, A
     """
     vals = table.defaults() if values is None else values
     lines = [f"# {table.title}. Generated from the parameter spec; edit values, not names.",
-             "# Regenerate: python -m rfpt_sim.params --write-config",
+             "# Regenerate: python -m rfpt_tools.paramdocs --write-config",
              f"{node_section_key(node_name, namespace)}:", "  ros__parameters:"]
     for s in table.specs:
         unit = f" [{s.unit}]" if s.unit else ''

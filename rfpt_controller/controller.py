@@ -123,13 +123,7 @@ class RfptController:
         rfpt_common.paramspec.ParamError
             A bad value, or a change of a read-only parameter; nothing is changed.
         """
-        from rfpt_common.paramspec import ParamError
-
-        for name, value in changes.items():
-            if name in CONTROLLER_PARAMS and CONTROLLER_PARAMS[name].read_only \
-                    and CONTROLLER_PARAMS[name].coerce(value) != self.params[name]:
-                raise ParamError(name, 'read-only (structural); set it at start-up')
-        new = CONTROLLER_PARAMS.validate(changes, base=self.params)
+        new = CONTROLLER_PARAMS.validate_change(changes, self.params)
         self._apply_tunables(new)
         self.params = new
         return new

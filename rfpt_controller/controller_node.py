@@ -23,11 +23,11 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
+from rfpt_common.contract import COMMAND, DIAGNOSTICS, INTERNALS, JOINT_STATES, REFERENCE, REFERENCE_LABELS, stamp_to_ns
 
 from rfpt_controller.controller import STATUS_BAD_MEASUREMENT, RfptController
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
@@ -36,25 +36,11 @@ from rfpt_common.node_params import ValidatedParams, declare_tables, diagnostic_
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS, divergence_warnings
 from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, RESYNC, StampGuard
 
-#: QoS of the 1 kHz loop topics: best effort, depth 1 (docs/DESIGN.md §4).
-LOOP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-#: Publisher side of the loop topics: best effort, but a deeper writer history. Measured: with a
-#: depth-1 writer a recorder (a second, slower reader) lost ~0.5 % of the loop samples in transport.
-LOOP_PUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-#: QoS of the recorded side topics: reliable with a deep history so a recorder loses nothing.
-RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-
-REFERENCE_LABELS = ('q_N_rad', 'qd_N_rad_s', 'qdd_N_rad_s2')
 #: Reference and internals go out this long after the command (or before the next step's, if that
 #: comes first), so their delivery does not compete with the command's for the two CPUs. Measured
 #: (realtime, 20 s, 3 runs each): command latency p50 440-484 µs vs 465-566 µs published at once.
 SIDE_DELAY_S = 250e-6
 _EMPTY = ()
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time → integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class ControllerNode(Node):
@@ -75,11 +61,11 @@ class ControllerNode(Node):
         self._side = None         # reference + internals of the last step, not yet published
         self.side_delay_s = SIDE_DELAY_S
 
-        self.command_pub = self.create_publisher(JointState, 'rfpt/command', LOOP_PUB_QOS)
-        self.reference_pub = self.create_publisher(JointState, 'rfpt/reference', RECORD_QOS)
-        self.internals_pub = self.create_publisher(JointState, 'rfpt/internals', RECORD_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.joint_state_sub = DirectSubscription(self, JointState, 'joint_states', LOOP_QOS, raw=True)
+        self.command_pub = self.create_publisher(JointState, COMMAND.name, COMMAND.pub_qos.profile)
+        self.reference_pub = self.create_publisher(JointState, REFERENCE.name, REFERENCE.pub_qos.profile)
+        self.internals_pub = self.create_publisher(JointState, INTERNALS.name, INTERNALS.pub_qos.profile)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
+        self.joint_state_sub = DirectSubscription(self, JointState, JOINT_STATES.name, JOINT_STATES.sub_qos.profile, raw=True)
         self.lock = threading.Lock()  # core state: loop thread vs. services/timers on the executor
         self.create_service(SetBool, '~/enable', self.enable_callback)
         self.create_service(Trigger, '~/reset', self.reset_callback)

@@ -1,8 +1,8 @@
 """Controller parameters: the paper's values (section 4) as defaults, one declaration each."""
 from __future__ import annotations
 
-import math
 
+from rfpt_common.facts import DT_S, JOINT_NAME, TRAJECTORY_AMPLITUDE_RAD
 from rfpt_common.paramspec import ParamSpec, ParamTable
 
 P = ParamSpec
@@ -22,7 +22,7 @@ def _check_nyquist(v: dict) -> str | None:
 
 
 CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
-    P('dt_s', float, 1e-3, 's', 'Control period; the loop is paced by the joint states',
+    P('dt_s', float, DT_S, 's', 'Control period; the loop is paced by the joint states',
       min=1e-5, max=0.1, read_only=True),
     P('lambda_per_s', float, 15.0, '1/s', 'Kinematic block pole Λ of eq 3-4 (K_p=3Λ², K_i=Λ³, K_d=3Λ)',
       min=0.0, max=200.0, exclusive_min=True),
@@ -88,7 +88,7 @@ CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
       exclusive_min=True),
     P('pwm_limit', float, 255.0, 'PWM', 'Command saturation ±pwm_limit (anti-windup on the deformation)',
       min=0.0, max=255.0, exclusive_min=True),
-    P('trajectory_amplitude_rad', float, 4.0 * math.pi, 'rad', 'Nominal trajectory amplitude A_t (eq 34)',
+    P('trajectory_amplitude_rad', float, TRAJECTORY_AMPLITUDE_RAD, 'rad', 'Nominal trajectory amplitude A_t (eq 34)',
       min=0.0, max=1000.0),
     P('trajectory_frequency_hz', float, 0.1, 'Hz', 'Nominal trajectory frequency ω_t/2π (eq 34)',
       min=0.0, max=10.0),
@@ -115,7 +115,7 @@ CONTROLLER_NODE_PARAMS = ParamTable('Controller node wiring (rfpt_controller.con
       '(stamp_jumps); the samples after it are judged against the last good stamp', min=0.001, max=60.0),
     P('diagnostics_period_s', float, 0.5, 's', 'Period of /diagnostics', min=0.01, max=60.0),
     P('publish_internals', bool, True, '', 'Publish reference and labelled internals each step'),
-    P('joint_name', str, 'motor', '', 'Joint name in joint_states and command messages'),
+    P('joint_name', str, JOINT_NAME, '', 'Joint name in joint_states and command messages'),
     P('loop_trace_file', str, '', '', 'Write per-step wall-clock times (joint state in, command out) to this '
       '.npz at exit, for the latency breakdown (rfpt-run --trace); empty: off', read_only=True),
 ])

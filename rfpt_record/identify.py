@@ -31,11 +31,12 @@ import warnings
 import numpy as np
 
 from rfpt_common.cliutil import interruptible
+from rfpt_common.contract import LABEL_QDD_MODEL, LABEL_QDD_S
 from rfpt_controller.hammerstein import HammersteinRegressor, RecursiveLeastSquares, n_hammerstein_params
 from rfpt_controller.indices import parse_window
 
 from rfpt_record.mcap_io import TruncatedRecordingWarning
-from rfpt_record.report import ReportError, _column, _lookup, load_run
+from rfpt_record.report import ReportError, column, lookup_param, load_run
 
 
 def identification_data(path: str, window: tuple[float, float] | None = None) -> dict:
@@ -55,8 +56,8 @@ def identification_data(path: str, window: tuple[float, float] | None = None) ->
     """
     run = load_run(path)
     js, internals = run['joint_states'], run['internals']
-    y_name = 'qdd_model_rad_s2' if 'qdd_model_rad_s2' in internals['names'] else 'qdd_S_rad_s2'
-    y_all = _column(internals, y_name) if internals['stamp_ns'].size else None
+    y_name = LABEL_QDD_MODEL if LABEL_QDD_MODEL in internals['names'] else LABEL_QDD_S
+    y_all = column(internals, y_name) if internals['stamp_ns'].size else None
     if y_all is None or js['stamp_ns'].size == 0:
         raise ReportError(f'{path}: needs /joint_states (effort) and /rfpt/internals {y_name}')
     common, i_js, i_int = np.intersect1d(js['stamp_ns'], internals['stamp_ns'], return_indices=True)
@@ -158,7 +159,7 @@ def fit_order(data: dict, n: int, na: int, nb: int, method: str = 'batch', split
 def _rls_params(meta: dict) -> dict:
     out = {}
     for key in ('rls_p0', 'rls_forgetting', 'rls_trace_max'):
-        value = _lookup(meta, key, ('parameters/controller', 'run_parameters'))
+        value = lookup_param(meta, key, ('parameters/controller', 'run_parameters'))
         try:
             if value is not None:
                 out[key] = float(value)
@@ -170,7 +171,7 @@ def _rls_params(meta: dict) -> dict:
 def _recorded_orders(meta: dict) -> tuple | None:
     vals = []
     for key in ('hammerstein_n', 'hammerstein_na', 'hammerstein_nb'):
-        v = _lookup(meta, key, ('parameters/controller', 'run_parameters'))
+        v = lookup_param(meta, key, ('parameters/controller', 'run_parameters'))
         try:
             vals.append(int(v))
         except (TypeError, ValueError):
@@ -181,7 +182,7 @@ def _recorded_orders(meta: dict) -> tuple | None:
 def format_results(path: str, results: list[dict], data: dict) -> str:
     """Table of the fits, best validation fit first."""
     lines = [f"{path}: {data['u_pwm'].size} samples ({data['t_s'][0]:.3f}-{data['t_s'][-1]:.3f} s), "
-             f"y = {data.get('y_name', 'qdd_S_rad_s2')} (RMS {results[0].get('y_rms_rad_s2', math.nan):.3g} rad/s^2), "
+             f"y = {data.get('y_name', LABEL_QDD_S)} (RMS {results[0].get('y_rms_rad_s2', math.nan):.3g} rad/s^2), "
              f"u = applied PWM, method {results[0]['method']}",
              f"{'n':>2} {'na':>3} {'nb':>3} {'params':>6} {'rows':>7}  {'RMS e fit':>10} {'fit %':>7}  "
              f"{'RMS e valid.':>12} {'valid. fit %':>12}   [one-step prediction error e in rad/s^2]"]

@@ -78,7 +78,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
 
@@ -89,47 +88,27 @@ from rfpt_common.paramspec import ParamTable
 from rfpt_common.stampguard import RESYNC, StampGuard
 
 from rfpt_common import cdr
+from rfpt_common.contract import (BENCH_TOPICS, BENCH_TOPICS_BY_ROOT_NAME, BEST_EFFORT, DEFAULT_QOS, DIAGNOSTICS,
+                                  RECORD_LOOP_SUB_QOS, RECORD_QOS)
 from rfpt_record.mcap_io import LOG_TIME_CLOCK, LOG_TIME_CLOCK_ROS, McapRecorder, RecordingError, qos_profiles_yaml
 
-#: The six testbench topics and their types (docs/DESIGN.md §4), by their names in the root namespace.
-TOPIC_TYPES = {
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/rfpt/command': 'sensor_msgs/msg/JointState',
-    '/rfpt/reference': 'sensor_msgs/msg/JointState',
-    '/rfpt/internals': 'sensor_msgs/msg/JointState',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-}
+#: The six testbench topics and their types (rfpt_common.contract), by their names in the root namespace.
+TOPIC_TYPES = {t.root_name: t.type_name for t in BENCH_TOPICS}
 DEFAULT_TOPICS = tuple(TOPIC_TYPES)
 #: Topics of the bench that are global by ROS convention (not under the bench's namespace).
-GLOBAL_TOPICS = frozenset({'/diagnostics', '/clock'})
+GLOBAL_TOPICS = frozenset(t.root_name for t in BENCH_TOPICS if t.is_global)
 #: What the recorder subscribes to by default: the bench topics relative (resolved under the
 #: recorder's namespace, like the nodes publishing them), ``/diagnostics`` and ``/clock`` absolute
 #: (``rfpt-run --namespace NS`` remaps ``/clock`` to ``NS/clock`` for every node of the bench).
-DEFAULT_SUBSCRIBE = tuple(t if t in GLOBAL_TOPICS else t.lstrip('/') for t in TOPIC_TYPES)
-#: Topics published best effort (depth 1) at 1 kHz: subscribed best effort with a deep history.
-BEST_EFFORT_TOPICS = frozenset({'/joint_states', '/rfpt/command'})
-
-#: Subscription QoS of the best-effort loop topics: deep history so a burst is never overwritten.
-LOOP_RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
-                             history=HistoryPolicy.KEEP_LAST)
-#: Subscription QoS of the reliable topics (reference, internals, diagnostics, clock).
-RELIABLE_RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                 history=HistoryPolicy.KEEP_LAST)
-
-#: Offered QoS of the testbench's own publishers per topic (reliability, depth): each channel's
-#: ``offered_qos_profiles`` (rosbag2 writes what the publishers offer; ``ros2 bag play`` offers it).
-PUBLISHER_QOS = {
-    '/joint_states': ('best_effort', 1), '/rfpt/command': ('best_effort', 1),
-    '/rfpt/reference': ('reliable', 1000), '/rfpt/internals': ('reliable', 1000),
-    '/diagnostics': ('reliable', 10), '/clock': ('reliable', 10),
-}
+DEFAULT_SUBSCRIBE = tuple(t.name for t in BENCH_TOPICS)
+#: Topics published best effort at 1 kHz: subscribed best effort with a deep history.
+BEST_EFFORT_TOPICS = frozenset(t.root_name for t in BENCH_TOPICS if t.pub_qos.reliability == BEST_EFFORT)
 
 
 def offered_qos(topic: str) -> str:
     """Version-9 QoS YAML of the publisher of ``topic`` (rclpy's default, reliable depth 10, for others)."""
-    reliability, depth = PUBLISHER_QOS.get(topic, ('reliable', 10))
-    return qos_profiles_yaml(reliability, 'volatile', depth)
+    qos = BENCH_TOPICS_BY_ROOT_NAME[topic].pub_qos if topic in BENCH_TOPICS_BY_ROOT_NAME else DEFAULT_QOS
+    return qos_profiles_yaml(qos.reliability, 'volatile', qos.depth)
 
 
 #: Parameters of the recorder node (explicit constructor / command-line values win).
@@ -278,7 +257,7 @@ def header_stamp_ns(data: bytes) -> int | None:
     return sec * _NS + nanosec
 
 
-def _import_type(type_name: str):
+def import_message_type(type_name: str):
     """``pkg/msg/Type`` → the rclpy message class."""
     parts = type_name.split('/')
     if len(parts) == 2:
@@ -327,7 +306,7 @@ def parse_topics(items: Iterable[str], namespace: str = '/') -> list[tuple[str, 
                 type_name = TOPIC_TYPES[base]
             if topic in seen:
                 raise ValueError(f"topic {topic!r} given twice")
-            _import_type(type_name)   # an unknown type is bad input, found before rclpy starts
+            import_message_type(type_name)   # an unknown type is bad input, found before rclpy starts
             seen.add(topic)
             out.append((topic, type_name))
     if not out:
@@ -508,7 +487,7 @@ class RecorderNode(Node):
         for i, (topic, type_name) in enumerate(topic_list):
             # the name as the graph knows it: expanded under the namespace, remapped (-r /clock:=/b1/clock)
             resolved = self.resolve_topic_name(topic)
-            self.topics.append(_TopicState(i, resolved, type_name, _import_type(type_name),
+            self.topics.append(_TopicState(i, resolved, type_name, import_message_type(type_name),
                                            bench_name(resolved, namespace)))
         # reliable where the live publisher is reliable; best effort (accepts any publisher) otherwise
         self._reliable = {t.topic: t.base in TOPIC_TYPES and t.base not in BEST_EFFORT_TOPICS
@@ -539,7 +518,7 @@ class RecorderNode(Node):
             raise
 
         for t in self.topics:
-            qos = RELIABLE_RECORD_QOS if self._reliable[t.topic] else LOOP_RECORD_QOS
+            qos = (RECORD_QOS if self._reliable[t.topic] else RECORD_LOOP_SUB_QOS).profile
             sub = self.create_subscription(t.msg_type, t.topic, lambda _msg: None, qos, raw=True)
             # served by the receive thread, not the executor (see rfpt_common.fast_loop)
             self._subscriptions.remove(sub)
@@ -547,7 +526,7 @@ class RecorderNode(Node):
                 self.remove_waitable(handler)
             t.sub, t.handle = sub, sub.handle
 
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
         # steady timers: under use_sim_time ROS time stands still until the bench's /clock runs
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback, clock=steady)

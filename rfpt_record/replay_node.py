@@ -29,22 +29,21 @@ from typing import Iterable
 import rclpy
 import rclpy.duration
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from rfpt_common import cdr
+from rfpt_common.contract import CLOCK, RECORD_LOOP_SUB_QOS, RECORD_QOS
 from rfpt_record.mcap_io import RecordingReader, TruncatedRecordingWarning
 from rfpt_common.node_params import bench_ros_args, normalize_namespace
 
-from rfpt_record.recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, _import_type, bench_name, header_stamp_ns
+from rfpt_record.recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, import_message_type, bench_name, header_stamp_ns
 
 #: A message may go out this much before its due time (saves a sleep per message at 1 kHz).
 EARLY_NS = 300_000
-REPLAY_BEST_EFFORT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
-                                    history=HistoryPolicy.KEEP_LAST)
-REPLAY_RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                 history=HistoryPolicy.KEEP_LAST)
+#: Replay publishes with the recorder's deep-history profiles (best effort for the loop topics).
+REPLAY_BEST_EFFORT_QOS = RECORD_LOOP_SUB_QOS.profile
+REPLAY_RELIABLE_QOS = RECORD_QOS.profile
 
 
 def scan_topics(path) -> dict:
@@ -136,9 +135,9 @@ class ReplayNode(Node):
             else:
                 profile = REPLAY_BEST_EFFORT_QOS if qos == 'best_effort' else REPLAY_RELIABLE_QOS
             name = replay_topic_name(topic, recorded_ns) if rebase else topic
-            self.publishers_by_topic[topic] = self.create_publisher(_import_type(available[topic]), name, profile)
-        self.synthesise_clock = (clock or fast) and not any(bench_name(t, recorded_ns) == '/clock' for t in wanted)
-        self.clock_pub = (self.create_publisher(Clock, '/clock', REPLAY_RELIABLE_QOS)
+            self.publishers_by_topic[topic] = self.create_publisher(import_message_type(available[topic]), name, profile)
+        self.synthesise_clock = (clock or fast) and not any(bench_name(t, recorded_ns) == CLOCK.name for t in wanted)
+        self.clock_pub = (self.create_publisher(Clock, CLOCK.name, REPLAY_RELIABLE_QOS)
                           if self.synthesise_clock else None)
         self.counts = {topic: 0 for topic in wanted}
         self.clock_count = 0
@@ -167,7 +166,7 @@ class ReplayNode(Node):
         # (Fast DDS acknowledges with its heartbeat period, 3 s here: a sample lost in transport is
         # resent only while the writer lives, so linger up to ``linger_s`` for the acks)
         deadline = time.monotonic() + self.linger_s
-        for topic, pub in list(self.publishers_by_topic.items()) + [('/clock', self.clock_pub)]:
+        for topic, pub in list(self.publishers_by_topic.items()) + [(CLOCK.name, self.clock_pub)]:
             if (pub is None or not rclpy.ok() or pub.get_subscription_count() == 0
                     or (pub is not self.clock_pub and self._best_effort[topic])):
                 continue

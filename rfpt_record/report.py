@@ -34,6 +34,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from rfpt_common.contract import (COMMAND, INTERNALS, JOINT_STATES, LABEL_DELAY_FRACTION, LABEL_ERROR, LABEL_QD_N, LABEL_QD_S,
+                                  LABEL_QDD_N, LABEL_QDD_S, LABEL_Q_N, REFERENCE)
 from rfpt_common.cliutil import interruptible
 from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
 
@@ -60,7 +62,7 @@ def _save(fig, title: str, path: str) -> str:
     plt.close(fig)
     return path
 
-def _unique_by_stamp(cols: dict) -> dict:
+def unique_by_stamp(cols: dict) -> dict:
     """Rows with distinct stamps (first occurrence kept), in stamp order."""
     stamps = cols['stamp_ns']
     if stamps.size == 0:
@@ -75,13 +77,13 @@ def _unique_by_stamp(cols: dict) -> dict:
     return out
 
 
-def _column(cols: dict, label: str, key: str = 'position') -> np.ndarray | None:
+def column(cols: dict, label: str, key: str = 'position') -> np.ndarray | None:
     if label in cols['names']:
         return cols[key][:, cols['names'].index(label)]
     return None
 
 
-def _parse_bool(text: str) -> bool | None:
+def parse_bool(text: str) -> bool | None:
     t = str(text).strip().lower()
     if t in ('true', '1', 'yes', 'on'):
         return True
@@ -90,7 +92,7 @@ def _parse_bool(text: str) -> bool | None:
     return None
 
 
-def _lookup(meta: dict, key: str, records: Sequence[str]) -> str | None:
+def lookup_param(meta: dict, key: str, records: Sequence[str]) -> str | None:
     """A parameter from the metadata records (``parameters/<node>`` exact, ``run_parameters`` by suffix)."""
     for name in records:
         rec = meta.get(name)
@@ -154,12 +156,12 @@ def load_run(path: str, namespace: str | None = None) -> dict:
     meta = read_metadata(path)
     ns = bench_namespace(path, meta) if namespace is None else ('/' + namespace.strip('/')).rstrip('/')
     run['namespace'] = ns
-    for key, topic in (('internals', '/rfpt/internals'), ('joint_states', '/joint_states'),
-                       ('reference', '/rfpt/reference'), ('command', '/rfpt/command')):
-        cols = read_joint_state_columns(path, ns + topic)
+    for key, topic in (('internals', INTERNALS), ('joint_states', JOINT_STATES),
+                       ('reference', REFERENCE), ('command', COMMAND)):
+        cols = read_joint_state_columns(path, ns + topic.root_name)
         truncated = truncated or cols['truncated']
         problem = problem or cols['problem']
-        run[key] = _unique_by_stamp(cols)
+        run[key] = unique_by_stamp(cols)
     if truncated or problem:  # cut short, or unreadable parts skipped (named in problem)
         warnings.warn(f'{path}: {problem}; reporting on what was recorded', TruncatedRecordingWarning,
                       stacklevel=2)
@@ -179,22 +181,22 @@ def load_run(path: str, namespace: str | None = None) -> dict:
 
     ctrl_recs = ('parameters/controller', 'run_parameters')
     sim_recs = ('parameters/sim', 'run_parameters')
-    steps = _lookup(meta, 'steps', ctrl_recs)
+    steps = lookup_param(meta, 'steps', ctrl_recs)
     try:
         run['steps'] = int(steps) if steps is not None else None
     except ValueError:
         run['steps'] = None
-    iters = _column(run['internals'], 'iterations') if run['internals']['stamp_ns'].size else None
+    iters = column(run['internals'], 'iterations') if run['internals']['stamp_ns'].size else None
     if run['steps'] is None and iters is not None and np.isfinite(iters).any() and np.nanmax(iters) > 1:
         run['steps'] = int(np.nanmax(iters))  # only known once the multi-step phase was reached
-    spring = _lookup(meta, 'spring_enabled', sim_recs)
+    spring = lookup_param(meta, 'spring_enabled', sim_recs)
     if spring is None:
-        spring = _lookup(meta, 'spring', sim_recs)
-    run['spring'] = _parse_bool(spring) if spring is not None else None
+        spring = lookup_param(meta, 'spring', sim_recs)
+    run['spring'] = parse_bool(spring) if spring is not None else None
     params = {}
     for key, default in (('hammerstein_n', 2), ('hammerstein_na', 3), ('hammerstein_nb', 3),
                          ('deformation_start_step', 1500), ('multistep_start_step', 12500)):
-        value = _lookup(meta, key, ctrl_recs)
+        value = lookup_param(meta, key, ctrl_recs)
         try:
             params[key] = int(value) if value is not None else default
         except ValueError:
@@ -220,13 +222,13 @@ def tracking_error(run: dict, source: str = 'auto') -> tuple[np.ndarray, np.ndar
         raise ValueError(f"error source must be auto, internals or reference, got {source!r}")
     internals = run['internals']
     if source in ('auto', 'internals'):
-        e = _column(internals, 'e_rad') if internals['stamp_ns'].size else None
+        e = column(internals, LABEL_ERROR) if internals['stamp_ns'].size else None
         if e is not None:
             return time_s(run, internals), e, '/rfpt/internals e_rad'
         if source == 'internals':
             raise ReportError(f"{run['path']}: no /rfpt/internals e_rad")
     ref, js = run['reference'], run['joint_states']
-    q_n = _column(ref, 'q_N_rad') if ref['stamp_ns'].size else None
+    q_n = column(ref, LABEL_Q_N) if ref['stamp_ns'].size else None
     if q_n is None or js['stamp_ns'].size == 0:
         raise ReportError(f"{run['path']}: neither /rfpt/internals e_rad nor /rfpt/reference + /joint_states")
     common, i_ref, i_js = np.intersect1d(ref['stamp_ns'], js['stamp_ns'], return_indices=True)
@@ -359,8 +361,8 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
 
     # (a) Figs 6/9: position and tracking error
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
-    if ref['stamp_ns'].size and 'q_N_rad' in ref['names']:
-        ax1.plot(time_s(run, ref), _column(ref, 'q_N_rad'), label=r'$q^N$ nominal', color='C0')
+    if ref['stamp_ns'].size and LABEL_Q_N in ref['names']:
+        ax1.plot(time_s(run, ref), column(ref, LABEL_Q_N), label=r'$q^N$ nominal', color='C0')
     if js['stamp_ns'].size:
         ax1.plot(time_s(run, js), js['position'][:, 0], label=r'$q^R$ measured', color='C3', linestyle='--')
     ax1.set_xlabel('t [s]')
@@ -391,14 +393,14 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
     t_i = time_s(run, internals)
     t_r = time_s(run, ref)
     for ax, nom, meas, unit, name in (
-            (ax1, 'qd_N_rad_s', 'qd_S_rad_s', 'rad/s', 'velocity'),
-            (ax2, 'qdd_N_rad_s2', 'qdd_S_rad_s2', r'rad/s$^2$', 'acceleration')):
+            (ax1, LABEL_QD_N, LABEL_QD_S, 'rad/s', 'velocity'),
+            (ax2, LABEL_QDD_N, LABEL_QDD_S, r'rad/s$^2$', 'acceleration')):
         sym = r'\dot q' if name == 'velocity' else r'\ddot q'
         if internals['stamp_ns'].size and meas in internals['names']:
-            ax.plot(t_i, _column(internals, meas), color='C3', linewidth=0.6,
+            ax.plot(t_i, column(internals, meas), color='C3', linewidth=0.6,
                     label=f'${sym}^S$ estimated (filtered)')
         if ref['stamp_ns'].size and nom in ref['names']:
-            ax.plot(t_r, _column(ref, nom), color='C0', label=f'${sym}^N$ nominal')
+            ax.plot(t_r, column(ref, nom), color='C0', label=f'${sym}^N$ nominal')
         ax.set_xlabel('t [s]')
         ax.set_ylabel(f'angular {name} [{unit}]')
         ax.set_title(f'Angular {name}')
@@ -408,11 +410,11 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
 
     # (c) Figs 8/10: deformed vs desired acceleration, multi-step phase | single-step phase
     if internals['stamp_ns'].size and 'qdd_des_rad_s2' in internals['names']:
-        iters = _column(internals, 'iterations')
-        des = _column(internals, 'qdd_des_rad_s2')
+        iters = column(internals, 'iterations')
+        des = column(internals, 'qdd_des_rad_s2')
         d_cols = sorted((n for n in internals['names'] if n.startswith('D_') and n[2:].isdigit()),
                         key=lambda n: int(n[2:]))
-        d_all = np.column_stack([_column(internals, n) for n in d_cols]) if d_cols else None
+        d_all = np.column_stack([column(internals, n) for n in d_cols]) if d_cols else None
         iters_i = np.nan_to_num(iters, nan=0.0).astype(int) if iters is not None else np.zeros(des.size, int)
         deformed = des.copy()
         if d_all is not None:
@@ -460,15 +462,15 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
         flat = list(axes.flat)
         for ax, (name, index, labels) in zip(flat, blocks):
             for i, label in zip(index, labels):
-                ax.plot(t_i, _column(internals, thetas[i]), label=label)
+                ax.plot(t_i, column(internals, thetas[i]), label=label)
             ax.set_xlabel('t [s]')
             ax.set_ylabel('estimate [1]' if 'alpha' in name else 'estimate [rad/s$^2$ per PWM$^k$]')
             ax.set_title(f'RLS estimate $\\hat\\Theta$: {name}')
-            _robust_ylim(ax, t_i, [_column(internals, thetas[i]) for i in index])
+            _robust_ylim(ax, t_i, [column(internals, thetas[i]) for i in index])
             ax.legend(loc='upper right', ncol=2)
             ax.ticklabel_format(axis='y', style='sci', scilimits=(-3, 3))
         ax = flat[len(blocks)]
-        trace = _column(internals, 'trace_P')
+        trace = column(internals, 'trace_P')
         if trace is not None:
             ax.semilogy(t_i, np.where(trace > 0, trace, np.nan), color='k')
         ax.set_xlabel('t [s]')
@@ -486,7 +488,7 @@ def plot_run(run: dict, res: dict, out_dir: str) -> list[str]:
         t_j, u_j = time_s(run, js), js['effort'][:, 0]
         in_w = (t_e >= w0) & (t_e < w1) & np.isfinite(e)
         t_peak = float(t_e[in_w][np.argmax(np.abs(e[in_w]))]) if in_w.any() else float(t_c[-1])
-        delay = _column(internals, 'command_delay_fraction') if internals['stamp_ns'].size else None
+        delay = column(internals, LABEL_DELAY_FRACTION) if internals['stamp_ns'].size else None
         fig, axes = plt.subplots(1, 2 if delay is not None else 1, figsize=(12 if delay is not None else 8, 4.2),
                                  constrained_layout=True, squeeze=False)
         ax = axes[0][0]

@@ -145,7 +145,7 @@ def config_from_args(ns: argparse.Namespace) -> ExperimentConfig:
         values = load_ros_params_yaml(path, ['controller', 'sim', 'rfpt_controller', 'rfpt_sim'])
         # node wiring (timeouts, joint name, mode, ...) is valid in the file but not used offline;
         # anything else is a misspelling and refused, as with --set
-        _route(values, ctrl_over, plant_over, source=path, ignore_unknown=False,
+        route_overrides(values, ctrl_over, plant_over, source=path, ignore_unknown=False,
                also_known=CONTROLLER_NODE_PARAMS.names() + SIM_NODE_PARAMS.names())
     sets = {}
     for item in ns.set:
@@ -153,7 +153,7 @@ def config_from_args(ns: argparse.Namespace) -> ExperimentConfig:
             raise ParamError(item, 'expected NAME=VALUE')
         name, value = item.split('=', 1)
         sets[name.strip()] = value
-    _route(sets, ctrl_over, plant_over, source='--set', ignore_unknown=False)
+    route_overrides(sets, ctrl_over, plant_over, source='--set', ignore_unknown=False)
     if ns.steps is not None:
         ctrl_over['steps'] = ns.steps
     if ns.spring is not None:
@@ -176,8 +176,13 @@ def config_from_args(ns: argparse.Namespace) -> ExperimentConfig:
     return cfg
 
 
-def _route(values: Mapping[str, Any], ctrl: dict, plant: dict, source: str, ignore_unknown: bool,
-           also_known: Iterable[str] = ()) -> None:
+def route_overrides(values: Mapping[str, Any], ctrl: dict, plant: dict, source: str, ignore_unknown: bool,
+                    also_known: Iterable[str] = ()) -> None:
+    """Coerce each ``name: value`` into ``ctrl`` (a controller parameter) or ``plant`` (a plant one).
+
+    Raises ParamError naming ``source`` and the closest known name for an unknown name, unless
+    ``ignore_unknown`` (or the name is in ``also_known``).
+    """
     for name, value in values.items():
         known = name in also_known
         if name in CONTROLLER_PARAMS:
@@ -223,7 +228,7 @@ def table_configurations(cfg: ExperimentConfig) -> list[tuple[str, dict]]:
     return [('paper', paper), ('project', dict(cfg.controller))]
 
 
-def _ignore_sigint() -> None:
+def ignore_sigint() -> None:
     """Pool workers leave Ctrl-C to the parent (which ends the pool): one line, not a traceback each."""
     import signal
 
@@ -237,7 +242,7 @@ def parallel_map(fn, jobs: list, processes: int | None = None) -> list:
         return [fn(j) for j in jobs]
     import multiprocessing as mp
 
-    with mp.get_context('fork').Pool(procs, initializer=_ignore_sigint) as pool:
+    with mp.get_context('fork').Pool(procs, initializer=ignore_sigint) as pool:
         return pool.map(fn, jobs)
 
 

@@ -1,15 +1,13 @@
 """Plant parameters: the nominal FIT0185-like gear motor of docs/DESIGN.md §3, one declaration each.
 
-``python -m rfpt_sim.params --write-config`` regenerates ``config/*.yaml`` and
+``python -m rfpt_tools.paramdocs --write-config`` regenerates ``config/*.yaml`` and
 ``docs/PARAMETERS.md`` from the specs; a test checks they are current.
 """
 from __future__ import annotations
 
-import argparse
-import math
-import os
 
-from rfpt_common.paramspec import ParamSpec, ParamTable, markdown_table, to_ros_params_yaml
+from rfpt_common.facts import DT_S, ENCODER_COUNTS_PER_REV, JOINT_NAME, TRAJECTORY_AMPLITUDE_RAD
+from rfpt_common.paramspec import ParamSpec, ParamTable
 
 P = ParamSpec
 
@@ -36,7 +34,7 @@ def _check_output_side(v: dict) -> str | None:
 
 
 PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
-    P('dt_s', float, 1e-3, 's', 'Sample period: one joint state and one zero-order-held command per step',
+    P('dt_s', float, DT_S, 's', 'Sample period: one joint state and one zero-order-held command per step',
       min=1e-5, max=0.1, read_only=True),
     P('substeps', int, 10, '', 'Integration substeps of the mechanics per sample', min=1, max=1000),
     P('supply_voltage_v', float, 14.0, 'V', 'H-bridge supply voltage (calibrated: the paper\'s bench never saturates, '
@@ -107,14 +105,14 @@ PLANT_PARAMS = ParamTable('Gear-motor plant (rfpt_sim)', [
       'lever points at the spring mount, i.e. q of eq 29 is measured from here. The encoder counts from '
       'wherever the shaft was at power-up, so on a bench this offset is arbitrary', min=-1e3, max=1e3),
     P('coupling_inertia_kg_m2', float, 5e-4, 'kg*m^2', 'Coupling inertia θ_w (eq 29)', min=0.0, max=10.0),
-    P('encoder_counts_per_rev', int, 8384, 'counts/rev', 'Quadrature counts per output revolution '
+    P('encoder_counts_per_rev', int, ENCODER_COUNTS_PER_REV, 'counts/rev', 'Quadrature counts per output revolution '
       '(16 PPR × 131 × 4)', min=1, max=10_000_000, read_only=True),
     P('encoder_phase_error_counts', float, 0.0, 'counts', 'Quadrature phase error of the encoder: the B '
       'channel edges sit this far from their ideal place (Hall encoders: typically 0.05-0.3 count)',
       min=-0.45, max=0.45, read_only=True),
     P('encoder_edge_time_resolution_s', float, 1e-6, 's', 'Resolution of the board\'s encoder-edge '
       'time stamps (Teensy 4.0: 1 µs from micros(), 1.7 ns from the cycle counter)', min=1e-9, max=1e-3),
-    P('initial_position_rad', float, 4.0 * math.pi, 'rad', 'Shaft position at t = 0 (on the trajectory)',
+    P('initial_position_rad', float, TRAJECTORY_AMPLITUDE_RAD, 'rad', 'Shaft position at t = 0 (on the trajectory)',
       min=-1e6, max=1e6),
     P('initial_velocity_rad_s', float, 0.0, 'rad/s', 'Shaft velocity at t = 0', min=-1e3, max=1e3),
 ], checks=(_check_dead_zone, _check_friction, _check_output_side))
@@ -144,82 +142,9 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
       max=3600.0, read_only=True),
     P('wait_for_subscribers', int, 1, '', 'Start stepping once joint_states has this many subscribers '
       '(controller, recorder, ...), so nothing of the run goes unrecorded', min=0, max=100, read_only=True),
-    P('joint_name', str, 'motor', '', 'Joint name in joint_states', read_only=True),
+    P('joint_name', str, JOINT_NAME, '', 'Joint name in joint_states', read_only=True),
     P('summary_file', str, '', '', 'Write a JSON summary (steps, misses, latency) here at exit; empty: none',
       read_only=True),
     P('loop_trace_file', str, '', '', 'Write per-step wall-clock times (joint state out, command in) to this '
       '.npz at exit, for the latency breakdown (rfpt-run --trace); empty: off', read_only=True),
 ])
-
-
-def main(args=None) -> int:
-    """Write ``config/controller.yaml``, ``config/sim.yaml`` and ``docs/PARAMETERS.md``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--write-config', action='store_true', help='regenerate the files')
-    ap.add_argument('--root', default=os.path.join(os.path.dirname(__file__), '..'))
-    ns = ap.parse_args(args)
-    files = generated_files()
-    if not ns.write_config:
-        for path, text in files.items():
-            print(f'--- {path}\n{text}')
-        return 0
-    for rel, text in files.items():
-        path = os.path.join(ns.root, rel)
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        with open(path, 'w', encoding='utf-8') as fh:
-            fh.write(text)
-        print(f'wrote {rel}')
-    return 0
-
-
-def _node_section(table: ParamTable) -> str:
-    """The node-level parameters appended to a node's ros__parameters block."""
-    body = to_ros_params_yaml('x', table).split('  ros__parameters:\n', 1)[1]
-    return f"    # --- {table.title}\n" + body
-
-
-def _paper_yaml(table: ParamTable) -> str:
-    """``config/paper.yaml``: the paper's published controller configuration, every value explicit.
-
-    Runs the method as published whatever the project's defaults become:
-    ``rfpt-experiment --params-file config/paper.yaml``.
-    """
-    head = ("# The paper's controller exactly as published (section 4): estimator eqs 30-33, the\n"
-            "# multi-step rule of docs/DESIGN.md section 2, Λ = 15, K_c = 1e6, B_c = -1, A_c = 0.5/K_c,\n"
-            "# n = 2, n_a = n_b = 3, P(0) = 100 I, s = 3. Values that differ from the project's defaults\n"
-            "# are marked 'paper'. Use: rfpt-experiment --params-file config/paper.yaml\n")
-    text = to_ros_params_yaml('controller', table, table.paper_values())
-    differ = {s.name for s in table.specs if s.paper is not None}
-    lines = []
-    for line in text.splitlines():
-        name = line.strip().split(':', 1)[0]
-        lines.append(line + ('  # paper (project default differs)' if name in differ and not line.strip().startswith('#') else ''))
-    return head + '\n'.join(lines) + '\n'
-
-
-def generated_files() -> dict:
-    """Relative path → content of every file generated from the parameter specs."""
-    from rfpt_bridge.bridge_params import BRIDGE_PARAMS
-    from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
-
-    doc = ['# Parameters', '',
-           'Generated from the parameter specs (`python -m rfpt_sim.params --write-config`). '
-           'Each parameter is declared once; the ROS descriptors, `config/*.yaml`, the `--set` '
-           'option of the tools and this page all come from that declaration.', '',
-           '## Controller node (`controller`)', '', markdown_table(CONTROLLER_PARAMS),
-           'Node wiring:', '', markdown_table(CONTROLLER_NODE_PARAMS),
-           '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS),
-           'Node wiring:', '', markdown_table(SIM_NODE_PARAMS),
-           '## Serial bridge node (`bridge`)', '', markdown_table(BRIDGE_PARAMS)]
-    return {
-        'config/controller.yaml': (to_ros_params_yaml('controller', CONTROLLER_PARAMS)
-                                   + _node_section(CONTROLLER_NODE_PARAMS)),
-        'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS) + _node_section(SIM_NODE_PARAMS),
-        'config/bridge.yaml': to_ros_params_yaml('bridge', BRIDGE_PARAMS),
-        'config/paper.yaml': _paper_yaml(CONTROLLER_PARAMS),
-        'docs/PARAMETERS.md': '\n'.join(doc),
-    }
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())

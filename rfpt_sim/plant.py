@@ -85,12 +85,7 @@ class GearMotorPlant:
         rfpt_common.paramspec.ParamError
             A bad value or a read-only parameter; nothing is changed.
         """
-        from rfpt_common.paramspec import ParamError
-
-        for name in changes:
-            if name in PLANT_PARAMS and PLANT_PARAMS[name].read_only:
-                raise ParamError(name, 'read-only (structural); set it at start-up')
-        self.params = PLANT_PARAMS.validate(changes, base=self.params)
+        self.params = PLANT_PARAMS.validate_change(changes, self.params)
         self._configure()
         return self.params
 

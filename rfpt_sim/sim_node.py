@@ -28,7 +28,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfpt_controller.controller_node import LOOP_PUB_QOS, LOOP_QOS, stamp_to_ns
+from rfpt_common.realtime import reduce_timer_slack
+from rfpt_common.stats import percentile_summary
+from rfpt_common.contract import CLOCK, COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
 from rfpt_common.looptrace import LoopTrace
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
@@ -43,23 +45,9 @@ def ns_to_time(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _reduce_timer_slack() -> None:
-    """Ask Linux for 1 µs timer slack on this thread (default 50 µs) so sleeps end on time."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        pass
-
-
 def latency_summary(lat_ns: list) -> dict:
-    """p50/p99/max of latencies in µs (empty → zeros)."""
-    if not lat_ns:
-        return {'p50': 0.0, 'p99': 0.0, 'max': 0.0, 'count': 0}
-    a = np.asarray(lat_ns, dtype=float) / 1e3
-    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max()),
-            'count': int(a.size)}
+    """p50/p99/max/mean of latencies in µs (empty → zeros)."""
+    return percentile_summary(lat_ns, scale=1e-3, empty=0.0)
 
 
 class SimNode(Node):
@@ -81,10 +69,10 @@ class SimNode(Node):
         self._wall_offset_ns = 0  # realtime: wall time of a tick = its stamp + this
         self.trace = LoopTrace(values['loop_trace_file'], {'tick': ('stamp_ns', 'due_ns', 'published_ns'),
                                                            'command': ('stamp_ns', 'arrival_ns')})
-        self.js_pub = self.create_publisher(JointState, 'joint_states', LOOP_PUB_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.mode == 'lockstep' else None
-        self.command_sub = DirectSubscription(self, JointState, 'rfpt/command', LOOP_QOS, raw=True)
+        self.js_pub = self.create_publisher(JointState, JOINT_STATES.name, JOINT_STATES.pub_qos.profile)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
+        self.clock_pub = self.create_publisher(Clock, CLOCK.name, CLOCK.pub_qos.profile) if self.mode == 'lockstep' else None
+        self.command_sub = DirectSubscription(self, JointState, COMMAND.name, COMMAND.sub_qos.profile, raw=True)
         self._names = (values['joint_name'],)
         self.k = 0                       # index of the joint state last published
         self.done = threading.Event()
@@ -278,7 +266,7 @@ class SimNode(Node):
         (:meth:`GearMotorPlant.step_switching`), as an MCU applies a command on arrival. No fresh
         command for ``command_timeout_s`` → PWM 0. Then the joint state of t_k is published.
         """
-        _reduce_timer_slack()
+        reduce_timer_slack()
         dt_ns = self.dt_ns
         plant = self.plant
         mono = time.monotonic_ns

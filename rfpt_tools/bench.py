@@ -29,11 +29,13 @@ import time
 import numpy as np
 
 from rfpt_common.cliutil import interruptible
+from rfpt_common.realtime import reduce_timer_slack
+from rfpt_common.stats import percentile_summary
 
 
-def _percentiles(samples_ns) -> dict:
-    a = np.asarray(samples_ns, dtype=float) / 1e3
-    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)), 'mean': float(a.mean())}
+def percentiles(samples_ns) -> dict:
+    """p50/p99/max/mean [µs] of samples in ns."""
+    return percentile_summary(samples_ns, scale=1e-3)
 
 
 def _closed_loop_inputs(n: int):
@@ -83,7 +85,7 @@ def bench_controller_step(n: int = 20000, warmup: int = 500) -> dict:
         t0 = clock()
         ctrl.step(k * 1e-3, qs[k], us[k], vs[k])
         t.append(clock() - t0)
-    out = {'controller_step_us': _percentiles(t[warmup:])}
+    out = {'controller_step_us': percentiles(t[warmup:])}
     rng = np.random.default_rng(0)
     x = rng.normal(size=(n, 11))
     d = x @ np.arange(11.0) + 0.01 * rng.normal(size=n)
@@ -102,7 +104,7 @@ def bench_controller_step(n: int = 20000, warmup: int = 500) -> dict:
                 t0 = clock()
                 peer.update(x[i], d[i])
                 t.append(clock() - t0)
-        out[key] = _percentiles(t[warmup:])
+        out[key] = percentiles(t[warmup:])
     c = out['controller_step_us']['p50']
     out['ratio_controller_vs_padasip'] = c / out['padasip_step_us']['p50']
     out['ratio_controller_vs_numpy_rls'] = c / out['numpy_rls_step_us']['p50']
@@ -129,8 +131,8 @@ def bench_cold_step(n: int = 3000, sleep_s: float = 7e-4) -> dict:
             plant.step(pwm)
             tc.append(t1 - t0)
             tp.append(clock() - t1)
-        out[f'step_{key}_us'] = _percentiles(tc[200:])
-        out[f'plant_{key}_us'] = _percentiles(tp[200:])
+        out[f'step_{key}_us'] = percentiles(tc[200:])
+        out[f'plant_{key}_us'] = percentiles(tp[200:])
     hot = min(out['step_hot_us']['p50'], out['step_hot_again_us']['p50'])
     out['ratio_after_sleep_vs_hot'] = out['step_after_sleep_us']['p50'] / hot
     return {'cold_step': out}
@@ -210,9 +212,8 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
 
 def bench_floor(seconds: float = 5.0) -> dict:
     """Peer of (d): a bare Python loop with absolute 1 ms deadlines on this machine, same thread setup."""
-    from rfpt_sim.sim_node import _reduce_timer_slack
 
-    _reduce_timer_slack()
+    reduce_timer_slack()
     n = int(seconds * 1000)
     start = time.monotonic_ns() + 1_000_000
     misses = 0
@@ -225,7 +226,7 @@ def bench_floor(seconds: float = 5.0) -> dict:
         lat = time.monotonic_ns() - deadline
         late.append(lat)
         misses += lat > 1_000_000
-    return {'bare_loop': {'miss_ratio': misses / n, 'wake_late_us': _percentiles(late)}}
+    return {'bare_loop': {'miss_ratio': misses / n, 'wake_late_us': percentiles(late)}}
 
 
 def machine_info() -> dict:

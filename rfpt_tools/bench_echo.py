@@ -1,4 +1,4 @@
-"""Echo node for the executor comparison of ``rfpt-bench --only executors`` (joint_states → command).
+"""Echo node for the executor comparison of ``rfpt-bench --only executors`` (rfpt/bench_ping → rfpt/bench_pong).
 
 ``python -m rfpt_tools.bench_echo single|events|direct`` answers every ``rfpt/bench_ping`` with the same
 bytes on ``rfpt/bench_pong``, served by rclpy's SingleThreadedExecutor, the experimental
@@ -13,8 +13,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from rfpt_controller.controller_node import LOOP_QOS
+from rfpt_common.contract import BENCH_PING, BENCH_PONG
 from rfpt_common.fast_loop import DirectSubscription
+from rfpt_common.stats import percentile_summary
 
 
 def bench_executors(domain_id: int, n: int = 3000) -> dict:
@@ -25,8 +26,8 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
     import time
 
     from rfpt_common.cdr import encode_joint_state_fields
+    from rfpt_common.facts import JOINT_NAME
 
-    from rfpt_tools.bench import _percentiles
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -34,9 +35,9 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bench_ping', context=ctx)
-    pub = node.create_publisher(JointState, 'rfpt/bench_ping', LOOP_QOS)
-    sub = DirectSubscription(node, JointState, 'rfpt/bench_pong', LOOP_QOS, raw=True)
-    msg = encode_joint_state_fields(0, 0, '', ['motor'], [1.0], (), [2.0])
+    pub = node.create_publisher(JointState, BENCH_PING.name, BENCH_PING.pub_qos.profile)
+    sub = DirectSubscription(node, JointState, BENCH_PONG.name, BENCH_PONG.sub_qos.profile, raw=True)
+    msg = encode_joint_state_fields(0, 0, '', [JOINT_NAME], [1.0], (), [2.0])
     out = {}
     try:
         for kind in ('single', 'events', 'direct'):
@@ -63,7 +64,7 @@ def bench_executors(domain_id: int, n: int = 3000) -> dict:
                             break  # this flavour does not answer (EventsExecutor here): stop waiting
                     else:
                         rtt.append(time.perf_counter_ns() - t0)
-                out[kind] = dict(_percentiles(rtt) if rtt else {'p50': None}, lost=lost)
+                out[kind] = dict(percentile_summary(rtt, scale=1e-3) if rtt else {'p50': None}, lost=lost)
             finally:
                 # the EventsExecutor echo spins and ignores SIGINT: end it hard
                 proc.send_signal(signal.SIGKILL if kind == 'events' else signal.SIGINT)
@@ -87,16 +88,16 @@ def main(args=None) -> int:
     kind = argv[0] if argv else 'single'
     rclpy.init()
     node = rclpy.create_node('bench_echo')
-    pub = node.create_publisher(JointState, 'rfpt/bench_pong', LOOP_QOS)
+    pub = node.create_publisher(JointState, BENCH_PONG.name, BENCH_PONG.pub_qos.profile)
     try:
         if kind == 'direct':
-            sub = DirectSubscription(node, JointState, 'rfpt/bench_ping', LOOP_QOS, raw=True)
+            sub = DirectSubscription(node, JointState, BENCH_PING.name, BENCH_PING.sub_qos.profile, raw=True)
             while rclpy.ok():
                 data = sub.take(0.1)
                 if data is not None:
                     pub.publish(data)
         else:
-            node.create_subscription(JointState, 'rfpt/bench_ping', pub.publish, LOOP_QOS, raw=True)
+            node.create_subscription(JointState, BENCH_PING.name, pub.publish, BENCH_PING.sub_qos.profile, raw=True)
             if kind == 'events':
                 from rclpy.experimental import EventsExecutor
                 executor = EventsExecutor()

@@ -20,9 +20,10 @@ def bench_recorder(domain_id: int, seconds: float = 10.0) -> dict:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from rfpt_controller.controller_node import LOOP_QOS, RECORD_QOS
+    from rfpt_common.contract import COMMAND, INTERNALS, JOINT_STATES
 
     from rfpt_common.cdr import encode_joint_state_fields
+    from rfpt_common.facts import JOINT_NAME
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -33,9 +34,8 @@ def bench_recorder(domain_id: int, seconds: float = 10.0) -> dict:
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bench_recorder_source', context=ctx)
-    pubs = {'/joint_states': node.create_publisher(JointState, '/joint_states', LOOP_QOS),
-            '/rfpt/command': node.create_publisher(JointState, '/rfpt/command', LOOP_QOS),
-            '/rfpt/internals': node.create_publisher(JointState, '/rfpt/internals', RECORD_QOS)}
+    pubs = {t.root_name: node.create_publisher(JointState, t.root_name, t.pub_qos.profile)
+            for t in (JOINT_STATES, COMMAND, INTERNALS)}
     labels = [f'value_{i}' for i in range(40)]
     rec = subprocess.Popen([sys.executable, '-m', 'rfpt_record.recorder_node', '-o', path, '--summary-json',
                             summary_path, '--topics', *pubs], env=env, stdout=subprocess.DEVNULL,
@@ -53,8 +53,8 @@ def bench_recorder(domain_id: int, seconds: float = 10.0) -> dict:
             if wait > 0:
                 time.sleep(wait * 1e-9)
             sec, nsec = divmod(k * 1_000_000, 1_000_000_000)
-            pubs['/joint_states'].publish(encode_joint_state_fields(sec, nsec, '', ['motor'], [0.001 * k], (), [1.0]))
-            pubs['/rfpt/command'].publish(encode_joint_state_fields(sec, nsec, '', ['motor'], (), (), [2.0]))
+            pubs['/joint_states'].publish(encode_joint_state_fields(sec, nsec, '', [JOINT_NAME], [0.001 * k], (), [1.0]))
+            pubs['/rfpt/command'].publish(encode_joint_state_fields(sec, nsec, '', [JOINT_NAME], (), (), [2.0]))
             pubs['/rfpt/internals'].publish(encode_joint_state_fields(sec, nsec, '', labels, [0.5] * 40, (), ()))
         publish_wall = time.perf_counter() - t0
         time.sleep(1.0)

@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from rfpt_common.contract import COMMAND, INTERNALS, LABEL_DELAY_FRACTION, LABEL_ERROR, RECORD_LOOP_SUB_QOS
 from rfpt_controller.indices import tracking_indices
 from rfpt_common.node_params import bench_ros_args, normalize_namespace
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
@@ -70,9 +71,6 @@ class InternalsCollector:
         import rclpy
         from sensor_msgs.msg import JointState
 
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-        from rfpt_controller.controller_node import RECORD_QOS
         from rfpt_common.fast_loop import DirectSubscription
 
         self._rclpy = rclpy
@@ -82,8 +80,8 @@ class InternalsCollector:
         # Best effort with a deep history: measured, a reliable reader (acknowledgements) slowed
         # the lockstep loop from ~3x to ~2x real time; on loopback nothing was lost in 20 s runs,
         # and rfpt-run reports any sample that is missing (missing_internals).
-        qos = RECORD_QOS if reliable else QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.sub = DirectSubscription(self.node, JointState, 'rfpt/internals', qos, raw=True)
+        qos = INTERNALS.sub_qos if reliable else RECORD_LOOP_SUB_QOS
+        self.sub = DirectSubscription(self.node, JointState, INTERNALS.name, qos.profile, raw=True)
         self.stamps: list[int] = []
         self.errors: list[float] = []
         self._last = None
@@ -107,7 +105,7 @@ class InternalsCollector:
             self._last = data
             if len(data) != size:
                 msg = decode_joint_state(data)
-                i = list(msg.name).index('e_rad')
+                i = list(msg.name).index(LABEL_ERROR)
                 size = len(data)
                 # position is the last float64 block before the two empty sequences (2 × u32)
                 off = size - 8 - 8 * len(msg.position) + 8 * i
@@ -298,8 +296,8 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                                        preexec_fn=die_with_parent)
         # samples published before the collector (and recorder) matched would be lost: wait for them
         match_deadline = time.monotonic() + 30.0
-        while collector.node.count_publishers('rfpt/internals') == 0 or (
-                record and collector.node.count_subscribers('rfpt/command') == 0):
+        while collector.node.count_publishers(INTERNALS.name) == 0 or (
+                record and collector.node.count_subscribers(COMMAND.name) == 0):
             if rec is not None and rec.poll() is not None:
                 raise _failed(f'recorder exited with {rec.returncode}', rec_log)
             if ctrl.poll() is not None:
@@ -378,7 +376,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
         ctrl_log.close()
         sim_log.close()
     # the controller's final estimate of when its commands act (docs/TIMING.md)
-    final_delay = collector.last_value('command_delay_fraction')
+    final_delay = collector.last_value(LABEL_DELAY_FRACTION)
     stamps = np.asarray(collector.stamps, dtype=np.int64)
     errors = np.asarray(collector.errors, dtype=float)
     order = np.argsort(stamps, kind='stable')

@@ -25,7 +25,7 @@ from rfpt_common.cliutil import closest_name, interruptible, output_path_problem
 from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_common.paramspec import ParamError
 
-from rfpt_sim.experiment import ExperimentConfig, _ignore_sigint, _route, result_json, run_experiment
+from rfpt_sim.experiment import ExperimentConfig, ignore_sigint, route_overrides, result_json, run_experiment
 from rfpt_sim.params import PLANT_PARAMS
 
 METRICS = ('e_max', 'mu_e', 'sigma_e')
@@ -67,7 +67,7 @@ def expand(grid: list[tuple[str, list]]) -> list[dict]:
 def _config(base: ExperimentConfig, overrides: dict) -> ExperimentConfig:
     """``base`` with one set's overrides, validated (raises ParamError)."""
     ctrl, plant = dict(base.controller), dict(base.plant)
-    _route(overrides, ctrl, plant, source='sweep', ignore_unknown=False)
+    route_overrides(overrides, ctrl, plant, source='sweep', ignore_unknown=False)
     return ExperimentConfig(controller=CONTROLLER_PARAMS.validate(ctrl), plant=PLANT_PARAMS.validate(plant),
                             seconds=base.seconds, window=base.window)
 
@@ -94,7 +94,7 @@ def run_sweep(base: ExperimentConfig, sets: list[dict], jobs: int | None = None,
     work = [(base, s) for s in sets]
     results: list = [None] * len(sets)
     t0 = time.monotonic()
-    with mp.get_context('fork').Pool(jobs, initializer=_ignore_sigint) as pool:
+    with mp.get_context('fork').Pool(jobs, initializer=ignore_sigint) as pool:
         for done, (i, res) in enumerate(pool.imap_unordered(_indexed_job, list(enumerate(work))), 1):
             results[i] = res
             if progress:

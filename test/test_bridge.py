@@ -29,7 +29,9 @@ from std_srvs.srv import Trigger  # noqa: E402
 from rfpt_bridge import fw_core  # noqa: E402
 from rfpt_bridge.bridge_node import LatencyHistogram, start_bridge_process  # noqa: E402
 from rfpt_bridge.emulator import ByteFaulter, start_emulator_process  # noqa: E402
-from rfpt_controller.controller_node import LOOP_QOS  # noqa: E402
+from rfpt_common.contract import LOOP_SUB_QOS  # noqa: E402
+
+LOOP_QOS = LOOP_SUB_QOS.profile
 from rfpt_common.fast_loop import DirectSubscription  # noqa: E402
 from rfpt_common.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
 

@@ -13,6 +13,7 @@ from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_common.paramspec import load_ros_params_yaml
 from rfpt_record.mcap_io import McapRecorder
 from rfpt_sim import experiment, fit_plant
+from rfpt_tools import fit_plant as fit_plant_tool
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
 from rfpt_sim.fit_plant import FitError, RunData
 from rfpt_sim.params import PLANT_PARAMS
@@ -112,7 +113,7 @@ def test_recovers_a_changed_plant_from_a_recording_and_the_fitted_sim_reproduces
             **{f'plant.{k}': repr(v) for k, v in CHANGED.items()}}   # as rfpt-run records them
     bag = write_bag(tmp_path / 'bench.mcap', run, meta)
     out = tmp_path / 'fitted.yaml'
-    assert fit_plant.main([str(bag), '--out', str(out), '--json']) == 0
+    assert fit_plant_tool.main([str(bag), '--out', str(out), '--json']) == 0
     cap = capsys.readouterr()
     res = json.loads(cap.out)
     assert 'simulations' in cap.err                                # the progress line
@@ -160,12 +161,12 @@ def test_the_tool_refuses_bad_bags_in_one_line(tmp_path, capsys):
              ([str(still), '--segment-s', '0.25,0'], '--segment-s'),
              ([str(still), '--fit', 'substeps'], 'cannot be fitted')]
     for args, reason in cases:
-        assert fit_plant.main(args + ['--no-progress']) == 2, args
+        assert fit_plant_tool.main(args + ['--no-progress']) == 2, args
         err = capsys.readouterr().err
         assert err.startswith('rfpt-fit-plant: error: ') and reason in err, (args, err)
         assert err.count('\n') == 1 and 'Traceback' not in err
     # a bad bag among good ones spoils the fit: nothing is written
     out = tmp_path / 'never.yaml'
     good = write_bag(tmp_path / 'good.mcap', run)
-    assert fit_plant.main([str(good), str(still), '--out', str(out), '--no-progress']) == 2
+    assert fit_plant_tool.main([str(good), str(still), '--out', str(out), '--no-progress']) == 2
     assert not out.exists() and 'still.mcap: no excitation' in capsys.readouterr().err

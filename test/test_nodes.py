@@ -20,7 +20,9 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from rfpt_controller.controller import RfptController  # noqa: E402
-from rfpt_controller.controller_node import LOOP_QOS, RECORD_QOS, stamp_to_ns  # noqa: E402
+from rfpt_common.contract import LOOP_SUB_QOS, RECORD_QOS as RECORD_QOS_SPEC, stamp_to_ns  # noqa: E402
+
+LOOP_QOS, RECORD_QOS = LOOP_SUB_QOS.profile, RECORD_QOS_SPEC.profile
 from rfpt_sim.experiment import ExperimentConfig, run_experiment  # noqa: E402
 from rfpt_sim.plant import GearMotorPlant  # noqa: E402
 from rfpt_tools.run import run_closed_loop  # noqa: E402

@@ -5,7 +5,8 @@ import pytest
 
 from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_common.paramspec import ParamError, ParamSpec, load_ros_params_yaml
-from rfpt_sim.params import PLANT_PARAMS, generated_files
+from rfpt_sim.params import PLANT_PARAMS
+from rfpt_tools.paramdocs import generated_files
 
 
 def test_generated_files_are_current():
@@ -13,7 +14,7 @@ def test_generated_files_are_current():
 
     root = pathlib.Path(__file__).resolve().parents[1]
     for rel, text in generated_files().items():
-        assert (root / rel).read_text(encoding='utf-8') == text, f'{rel} stale: run python -m rfpt_sim.params --write-config'
+        assert (root / rel).read_text(encoding='utf-8') == text, f'{rel} stale: run python -m rfpt_tools.paramdocs --write-config'
 
 
 def test_config_yaml_round_trips_to_defaults():

@@ -137,7 +137,7 @@ class Collector:
 
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from rfpt_record.recorder_node import _import_type
+        from rfpt_record.recorder_node import import_message_type
 
         # deep reader history: a fast replay (~35 000 messages/s) must survive this process
         # being descheduled for a while on a loaded machine (depth 1000 lost a quarter once)
@@ -149,7 +149,7 @@ class Collector:
         self.node = rclpy.create_node('test_collector', context=self.ctx)
         self.subs = {}
         for topic in topics:
-            self.subs[topic] = self.node.create_subscription(_import_type(TYPES[topic]), topic, lambda m: None,
+            self.subs[topic] = self.node.create_subscription(import_message_type(TYPES[topic]), topic, lambda m: None,
                                                              qos, raw=True)
         self.data = {topic: [] for topic in topics}
         self._lock = threading.Lock()
@@ -706,7 +706,8 @@ def test_recorder_node_in_process_api(tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from rfpt_controller.controller_node import LOOP_QOS
+    from rfpt_common.contract import LOOP_SUB_QOS
+    LOOP_QOS = LOOP_SUB_QOS.profile
     from rfpt_common import cdr
     from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
     from rfpt_record.recorder_node import RecorderNode
