@@ -186,9 +186,12 @@ class RfptController:
         -------
         float
             PWM command in [-pwm_limit, pwm_limit]. 0.0 (and :attr:`status` =
-            ``'bad_measurement'``) when a sample is implausible; controller state (integrator,
-            deformation, estimator, RLS) is then left untouched, so a burst of bad data costs no
-            more than the commands it replaced, and the loop resumes when data is sane again.
+            ``'bad_measurement'``) when a sample is implausible; the integrator, deformation,
+            estimator, model signal and RLS are then left as they were, so a burst of bad data
+            costs no more than the commands it replaced, and the loop resumes when data is sane
+            again. A sample refused for its acceleration (the last check) has already been taken
+            as the time of the last sample, filled a gap before it if there was one, and fed the
+            command-delay estimator its echo; the estimator is restored.
 
         Notes
         -----

@@ -1,11 +1,19 @@
 #!/usr/bin/env bash
 # README command 2: set up (idempotent) and run every test: firmware host tests (ctest) and pytest.
+#   scripts/test.sh            every lane (what CI runs, via .ci/run)
+#   scripts/test.sh --fast     the firmware host tests and the unit + sim lanes only (no ROS, no install)
+# Further arguments go to pytest (e.g. -k NAME, --lanes ros). Lanes: test/conftest.py.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
+lanes=()
+if [ "${1:-}" = "--fast" ]; then
+  shift
+  lanes=(--lanes unit,sim)
+fi
 ./scripts/setup.sh
 if [ -f firmware/CMakeLists.txt ]; then
   ./scripts/build-firmware-host.sh
   ctest --test-dir build/firmware-host --output-on-failure
 fi
-exec .venv/bin/python -m pytest -q -p no:cacheprovider "$@"
+exec .venv/bin/python -m pytest -q -p no:cacheprovider "${lanes[@]}" "$@"

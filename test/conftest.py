@@ -5,3 +5,73 @@ import os
 # uses this domain and never leaves the host. Helpers' and developers' parallel runs differ by pid.
 os.environ.setdefault('ROS_DOMAIN_ID', str(200 + os.getpid() % 30))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import pytest  # noqa: E402
+
+#: Test lanes. Every test has exactly one: a module's ``pytestmark`` gives its default, a mark on
+#: the test itself overrides it. ``--lanes unit,sim`` (``scripts/test.sh --fast``) runs those lanes.
+LANES = {
+    'unit': 'pure Python / numpy, no ROS, seconds',
+    'sim': 'offline closed-loop simulations (the experiment runner, fits, sweeps), no ROS',
+    'ros': 'real rclpy nodes over DDS, in process or as child processes, pseudo-terminals',
+    'install': 'the colcon install layout',
+}
+#: What a unit or sim test sees as ROS_DOMAIN_ID: rcl refuses to initialise with it, so a test in
+#: those lanes that starts ROS (in process or in a child) fails instead of passing in the wrong lane.
+NO_ROS_DOMAIN = 'no-ROS-in-the-unit-and-sim-lanes'
+
+
+def pytest_addoption(parser):
+    parser.addoption('--lanes', default='', help='comma-separated test lanes to run: ' + ', '.join(LANES))
+
+
+def pytest_configure(config):
+    for lane, what in LANES.items():
+        config.addinivalue_line('markers', f'{lane}: test lane — {what}')
+
+
+def lane_of(item) -> str:
+    """The item's lane: its closest lane marker (the test's own before its module's)."""
+    for mark in item.iter_markers():
+        if mark.name in LANES:
+            return mark.name
+    raise pytest.UsageError(f'{item.nodeid}: no test lane; mark it with one of {", ".join(LANES)}')
+
+
+def pytest_collection_modifyitems(config, items):
+    wanted = {x.strip() for x in config.getoption('--lanes').split(',') if x.strip()}
+    unknown = wanted - set(LANES)
+    if unknown:
+        raise pytest.UsageError(f'--lanes: unknown {sorted(unknown)}; lanes are {", ".join(LANES)}')
+    keep, drop = [], []
+    for item in items:
+        lane = lane_of(item)
+        item.stash[_LANE] = lane
+        (keep if not wanted or lane in wanted else drop).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
+
+
+_LANE = pytest.StashKey[str]()
+_SAVED_DOMAIN = pytest.StashKey[object]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    # Before any fixture of the item is set up (module fixtures included), so they see it too.
+    item.stash[_SAVED_DOMAIN] = os.environ.get('ROS_DOMAIN_ID')
+    if item.stash.get(_LANE, 'ros') in ('unit', 'sim'):
+        os.environ['ROS_DOMAIN_ID'] = NO_ROS_DOMAIN
+    else:
+        os.environ['ROS_DOMAIN_ID'] = _DOMAIN
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item, nextitem):
+    saved = item.stash.get(_SAVED_DOMAIN, None)
+    if saved is not None:
+        os.environ['ROS_DOMAIN_ID'] = saved
+
+
+_DOMAIN = os.environ['ROS_DOMAIN_ID']

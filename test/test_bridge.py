@@ -35,6 +35,9 @@ LOOP_QOS = LOOP_SUB_QOS.profile
 from rfpt_common.fast_loop import DirectSubscription  # noqa: E402
 from rfpt_common.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
+
 if not fw_core.default_library_path().is_file():
     pytest.skip('librfpt_fw.so not built (./scripts/build-firmware-host.sh)', allow_module_level=True)
 

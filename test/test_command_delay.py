@@ -10,6 +10,9 @@ from rfpt_sim.experiment import ExperimentConfig, run_experiment
 from rfpt_sim.params import PLANT_PARAMS
 from rfpt_sim.plant import GearMotorPlant
 
+pytestmark = pytest.mark.sim
+
+
 
 def test_estimator_recovers_the_fraction_of_a_mixed_echo():
     rng = np.random.default_rng(3)

@@ -11,6 +11,9 @@ from rfpt_controller.kinematic import KinematicBlock
 from rfpt_common.paramspec import ParamError
 from rfpt_controller.trajectory import CosineTrajectory
 
+pytestmark = pytest.mark.unit
+
+
 
 def test_filter_coefficients_match_paper():
     # paper section 4: a = 0.04500317, b = 0.90999367 for fc = 15 Hz (Tustin, dt = 1 ms)

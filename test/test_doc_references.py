@@ -8,6 +8,10 @@ line that holds it.
 import pathlib
 import re
 import subprocess
+import pytest
+
+pytestmark = pytest.mark.unit
+
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOC_PATH = re.compile(r'(?<![\w/.:-])((?:\.\.?/)*[\w./-]*[\w-]\.(?:md|pdf))\b')

@@ -11,6 +11,9 @@ from rfpt_sim.experiment import ExperimentConfig, main, run_experiment
 from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_sim.params import PLANT_PARAMS
 
+pytestmark = pytest.mark.sim
+
+
 
 def run(steps, spring, seconds=40.0, **plant):
     cfg = ExperimentConfig(controller=CONTROLLER_PARAMS.validate({'steps': steps}),

@@ -18,6 +18,9 @@ from rfpt_sim.experiment import ExperimentConfig, run_experiment
 from rfpt_sim.fit_plant import FitError, RunData
 from rfpt_sim.params import PLANT_PARAMS
 
+pytestmark = pytest.mark.sim
+
+
 JS = 'sensor_msgs/msg/JointState'
 #: The issue's example of a changed bench: inertia, Coulomb friction and dead zone off nominal.
 CHANGED = {'inertia_kg_m2': 0.04, 'coulomb_friction_nm': 0.27, 'dead_zone_pwm': 30.0}

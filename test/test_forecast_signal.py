@@ -9,6 +9,9 @@ from rfpt_controller.estimator import VelocityDifferenceAcceleration, tustin_low
 from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_sim.plant import GearMotorPlant
 
+pytestmark = pytest.mark.sim
+
+
 
 def closed_loop(seconds, pass_velocity=True, **ctrl):
     c = RfptController(dict({'deformation_start_step': 0, 'multistep_start_step': 0}, **ctrl))

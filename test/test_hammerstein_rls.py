@@ -5,6 +5,9 @@ import pytest
 from rfpt_controller.hammerstein import (HammersteinRegressor, RecursiveLeastSquares,
                                          batch_least_squares, forecast_two_step, n_hammerstein_params)
 
+pytestmark = pytest.mark.unit
+
+
 
 def simulate_hammerstein(theta, n, na, nb, steps, seed, noise=0.0):
     """Drive y_k = ψ_kᵀΘ with a seeded random input; return (regressor rows, responses)."""

@@ -10,6 +10,9 @@ import pytest
 
 from rfpt_common.packaging import EXECUTABLES
 
+pytestmark = pytest.mark.install
+
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 

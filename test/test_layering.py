@@ -16,6 +16,9 @@ import pytest
 
 from rfpt_common.packaging import PYTHON_PACKAGES
 
+pytestmark = pytest.mark.unit
+
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMON, TOOLS = 'rfpt_common', 'rfpt_tools'
 DOMAINS = ('rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record')

@@ -6,6 +6,9 @@ import pytest
 
 from rfpt_common.looptrace import LoopTrace, bridge_breakdown, loop_breakdown
 
+pytestmark = pytest.mark.unit
+
+
 
 def test_disabled_trace_records_nothing(tmp_path):
     tr = LoopTrace('', {'step': ('stamp_ns', 'received_ns')})
@@ -69,6 +72,7 @@ def test_bridge_breakdown_joins_board_bridge_controller():
     assert b['command_delay_fraction'] == pytest.approx(0.6) and b['late_ratio'] == 0.0
 
 
+@pytest.mark.ros
 @pytest.mark.timeout(120)
 def test_realtime_run_reports_the_latency_legs():
     from rfpt_sim.experiment import ExperimentConfig

@@ -34,6 +34,9 @@ from rfpt_record.mcap_io import (LEGACY_LOG_TIME_CLOCK, LOG_TIME_CLOCK, RECORDIN
                                  qos_profiles_yaml, read_bag, read_joint_state_columns,
                                  read_metadata, recover_recording)
 
+pytestmark = pytest.mark.unit
+
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 JS = 'sensor_msgs/msg/JointState'
 DIAG = 'diagnostic_msgs/msg/DiagnosticArray'

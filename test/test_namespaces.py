@@ -15,10 +15,12 @@ import pytest
 
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
 
+
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SECONDS = 5.0
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
 
 def offline(**controller):

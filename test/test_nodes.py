@@ -28,6 +28,9 @@ from rfpt_sim.plant import GearMotorPlant  # noqa: E402
 from rfpt_tools.run import run_closed_loop  # noqa: E402
 from rfpt_sim.sim_node import ns_to_time  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
+
 PY = sys.executable
 
 

@@ -11,6 +11,10 @@ import sys
 import xml.etree.ElementTree as ET
 
 from rfpt_common.packaging import PYTHON_PACKAGES
+import pytest
+
+pytestmark = pytest.mark.unit
+
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 OWN = set(PYTHON_PACKAGES) | {'conftest'}

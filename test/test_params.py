@@ -8,6 +8,9 @@ from rfpt_common.paramspec import ParamError, ParamSpec, load_ros_params_yaml
 from rfpt_sim.params import PLANT_PARAMS
 from rfpt_tools.paramdocs import generated_files
 
+pytestmark = pytest.mark.unit
+
+
 
 def test_generated_files_are_current():
     import pathlib
@@ -119,6 +122,7 @@ def test_config_files_load_with_rclpy_every_float_a_double():
             assert msg.value.type == wanted[specs[name].type], f'{path.name}: {name} is type {msg.value.type}'
 
 
+@pytest.mark.ros
 def test_ros2_param_load_path_sets_every_value_on_a_namespaced_node(tmp_path):
     """What ``ros2 param load /t14ns/controller controller.yaml`` does: rclpy's loader, then set."""
     import rclpy
@@ -151,6 +155,7 @@ def test_ros2_param_load_path_sets_every_value_on_a_namespaced_node(tmp_path):
         rclpy.shutdown(context=ctx)
 
 
+@pytest.mark.ros
 def test_node_under_a_namespace_takes_the_shipped_file(tmp_path):
     """``/**/controller`` applies to ``/t14ns/controller``; a changed value is taken."""
     import rclpy
@@ -195,6 +200,7 @@ def test_params_file_readers_accept_old_and_new_section_keys(tmp_path, key):
     assert node_section_key('controller', '/bench2') == '/bench2/controller'
 
 
+@pytest.mark.ros
 def test_namespaced_node_diagnostics_period_and_param_dump(tmp_path):
     """Status name from the FQN; diagnostics_period_s takes effect at run time; ``rfpt-param dump``
     writes a section that applies to that node under its namespace (and floats rcl reads as doubles)."""

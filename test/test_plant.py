@@ -6,6 +6,9 @@ import pytest
 from rfpt_sim.params import CATALOGUE_PLANT, PLANT_PARAMS
 from rfpt_sim.plant import GearMotorPlant, h_bridge_voltage, spring_torque_nm
 
+pytestmark = pytest.mark.unit
+
+
 NOM = PLANT_PARAMS.defaults()
 #: The data-sheet derivation of docs/PLANT.md (FIT0185 catalogue values, rigid gear, ideal encoder):
 #: the hand-computed references below are for it; the calibrated nominal differs (docs/PLANT.md).

@@ -21,6 +21,9 @@ from hypothesis import strategies as st
 
 from rfpt_bridge import protocol as P
 
+pytestmark = pytest.mark.unit
+
+
 VECTORS_PATH = pathlib.Path(__file__).resolve().parent / 'vectors' / 'frames.json'
 
 # ================================================================================================

@@ -30,6 +30,8 @@ import warnings
 import numpy as np
 import pytest
 
+
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -67,7 +69,7 @@ TYPES = {'/joint_states': 'sensor_msgs/msg/JointState', '/rfpt/command': 'sensor
          '/rfpt/reference': 'sensor_msgs/msg/JointState', '/rfpt/internals': 'sensor_msgs/msg/JointState',
          '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', '/clock': 'rosgraph_msgs/msg/Clock'}
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
 
 def child_env():

@@ -4,6 +4,10 @@ import subprocess
 import sys
 
 from rfpt_tools.run import child_error_line
+import pytest
+
+pytestmark = pytest.mark.unit
+
 
 
 def test_child_error_line_picks_the_last_error(tmp_path):
@@ -20,6 +24,7 @@ def test_child_error_line_picks_the_last_error(tmp_path):
     assert child_error_line(str(tmp_path / 'missing.log')) == ''
 
 
+@pytest.mark.ros
 def test_rfpt_run_relays_the_emulators_own_message(tmp_path):
     env = dict(os.environ, RFPT_FW_LIB=str(tmp_path / 'no' / 'librfpt_fw.so'))
     proc = subprocess.run([sys.executable, '-m', 'rfpt_tools.run', '--plant', 'emulator', '--mode', 'realtime',

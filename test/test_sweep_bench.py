@@ -7,6 +7,9 @@ import pytest
 from rfpt_common.paramspec import ParamError
 from rfpt_tools import bench, sweep
 
+pytestmark = pytest.mark.unit
+
+
 
 def test_sweep_grid_table_heatmap_and_best(tmp_path, capsys):
     prefix = str(tmp_path / 's')
