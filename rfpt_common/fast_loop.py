@@ -1,8 +1,8 @@
 """A 1 kHz loop subscription served by the node's own thread instead of the rclpy executor.
 
-Measured on this machine (cProfile of a lockstep run): rebuilding the executor's wait set for every
-message (`Executor._wait_for_ready_callbacks`) cost ~0.4 ms per step for a node with parameter
-services, timers and QoS event handlers — more than the DDS round trip itself. The loop topic is
+Rebuilding the executor's wait set for every message (`Executor._wait_for_ready_callbacks`) costs
+more per step than the DDS round trip itself for a node with parameter services, timers and QoS
+event handlers (docs/BENCHMARKS.md, "Measurements behind choices in the code"). The loop topic is
 therefore taken from a dedicated one-entry wait set in a loop thread, while the executor keeps
 serving services, parameters and timers on another thread.
 """
@@ -22,8 +22,8 @@ class DirectSubscription:
     msg_type, topic, qos
         As for ``Node.create_subscription``.
     raw : bool
-        :meth:`take` returns the serialized CDR bytes (decode with ``rfpt_common.cdr``: ~9 µs for
-        a JointState instead of ~30 µs for rclpy's message conversion).
+        :meth:`take` returns the serialized CDR bytes (decode with ``rfpt_common.cdr``, a third of
+        the cost of rclpy's message conversion: docs/BENCHMARKS.md).
     """
 
     def __init__(self, node: Node, msg_type, topic: str, qos, raw: bool = False):
@@ -111,7 +111,7 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
             pass
 
     # threads here hand the GIL over every 100 µs instead of 5 ms: the 1 kHz thread must not wait
-    # for a busy sibling (measured: fewer deadline misses and late commands)
+    # for a busy sibling (docs/BENCHMARKS.md, "Measurements behind choices in the code")
     sys.setswitchinterval(1e-4)
     import signal
 

@@ -37,8 +37,8 @@ from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS, di
 from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, RESYNC, StampGuard
 
 #: Reference and internals go out this long after the command (or before the next step's, if that
-#: comes first), so their delivery does not compete with the command's for the two CPUs. Measured
-#: (realtime, 20 s, 3 runs each): command latency p50 440-484 µs vs 465-566 µs published at once.
+#: comes first), so their delivery does not compete with the command's for the CPU (the measurement:
+#: docs/BENCHMARKS.md, "Measurements behind choices in the code").
 SIDE_DELAY_S = 250e-6
 _EMPTY = ()
 

@@ -271,10 +271,10 @@ class SimNode(Node):
         plant = self.plant
         mono = time.monotonic_ns
         # Start handshake: tick 0 (the initial state) is published, re-published every
-        # lockstep_retry_s, until its command is back; the 1 kHz clock starts then. Measured without
-        # it: the first write of a new DDS writer sometimes blocked ~180 ms, and the first sample
-        # sometimes reached the controller only after ~200 ms, so runs began with a burst of late
-        # ticks and ~0.2 s of PWM 0. Stamps stay on the δt grid from tick 0: wall = stamp + offset.
+        # lockstep_retry_s, until its command is back; the 1 kHz clock starts then: without it the
+        # first DDS write and delivery of a new writer can take a fifth of a second, and runs began
+        # with a burst of late ticks and PWM 0 (docs/BENCHMARKS.md, "Measurements behind choices in
+        # the code"). Stamps stay on the δt grid from tick 0: wall = stamp + offset.
         self.k = 0
         stamp0_ns = time.time_ns()
         if not self._start_handshake(stamp0_ns):

@@ -77,9 +77,9 @@ class InternalsCollector:
         self._ctx = rclpy.context.Context()
         rclpy.init(context=self._ctx)
         self.node = rclpy.create_node('rfpt_run_collector', namespace=namespace or '/', context=self._ctx)
-        # Best effort with a deep history: measured, a reliable reader (acknowledgements) slowed
-        # the lockstep loop from ~3x to ~2x real time; on loopback nothing was lost in 20 s runs,
-        # and rfpt-run reports any sample that is missing (missing_internals).
+        # Best effort with a deep history: a reliable reader (acknowledgements) slows the lockstep
+        # loop (docs/BENCHMARKS.md, "Measurements behind choices in the code"); rfpt-run reports
+        # any sample that is missing (missing_internals).
         qos = INTERNALS.sub_qos if reliable else RECORD_LOOP_SUB_QOS
         self.sub = DirectSubscription(self.node, JointState, INTERNALS.name, qos.profile, raw=True)
         self.stamps: list[int] = []
