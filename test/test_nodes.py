@@ -216,7 +216,8 @@ def test_realtime_sim_zeroes_pwm_when_the_controller_stops(probe):
         stop(ctrl, signal.SIGKILL)
         t_kill = time.monotonic()
         probe.joint_states.clear()
-        probe.spin_until(lambda: False, 0.6)
+        # until joint states from well after the timeout have arrived (a loaded host delays them)
+        probe.spin_until(lambda: any(t - t_kill > 0.6 for t, _ in probe.joint_states), 10.0)
         after = [(t - t_kill, e[0]) for t, e in probe.joint_states if e]
         assert after, 'sim stopped publishing'
         # PWM 0 within the 100 ms timeout (plus DDS delivery and a tick), and it stays 0
