@@ -35,7 +35,7 @@ from rfpt_common.contract import LABEL_QDD_MODEL, LABEL_QDD_S
 from rfpt_controller.hammerstein import HammersteinRegressor, RecursiveLeastSquares, n_hammerstein_params
 from rfpt_controller.indices import parse_window
 
-from rfpt_record.mcap_io import TruncatedRecordingWarning
+from rfpt_record.mcap_reader import TruncatedRecordingWarning
 from rfpt_record.report import ReportError, column, lookup_param, load_run
 
 

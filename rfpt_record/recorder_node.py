@@ -14,7 +14,7 @@ Data path (docs/DESIGN.md §6, docs/RECORDING.md)
   in the messages.
 * **Writer thread**: a queue decouples the two, so neither the executor nor the receive thread
   ever waits on the disk. The writer turns the raw bytes into *exact* CDR and appends them with
-  :meth:`rfpt_record.mcap_io.McapRecorder.write_cdr`, in batches every ``WRITE_BATCH_S``; idle
+  :meth:`rfpt_record.mcap_writer.McapRecorder.write_cdr`, in batches every ``WRITE_BATCH_S``; idle
   wake-ups (50 ms) call ``maybe_flush`` so the last data reaches the file when the topics fall silent.
 * The executor serves the ``/diagnostics`` timer (counts per topic, publishers discovered and
   matched), the ``rfpt-record: matched <topic>`` lines on stdout (for launchers) and the capture
@@ -90,7 +90,8 @@ from rfpt_common.stampguard import RESYNC, StampGuard
 from rfpt_common import cdr
 from rfpt_common.contract import (BENCH_TOPICS, BENCH_TOPICS_BY_ROOT_NAME, BEST_EFFORT, DEFAULT_QOS, DIAGNOSTICS,
                                   RECORD_LOOP_SUB_QOS, RECORD_QOS)
-from rfpt_record.mcap_io import LOG_TIME_CLOCK, LOG_TIME_CLOCK_ROS, McapRecorder, RecordingError, qos_profiles_yaml
+from rfpt_record.mcap_format import LOG_TIME_CLOCK, LOG_TIME_CLOCK_ROS, qos_profiles_yaml
+from rfpt_record.mcap_writer import McapRecorder, RecordingError
 
 #: The six testbench topics and their types (rfpt_common.contract), by their names in the root namespace.
 TOPIC_TYPES = {t.root_name: t.type_name for t in BENCH_TOPICS}

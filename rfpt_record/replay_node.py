@@ -34,7 +34,7 @@ from rosgraph_msgs.msg import Clock
 
 from rfpt_common import cdr
 from rfpt_common.contract import CLOCK, RECORD_LOOP_SUB_QOS, RECORD_QOS
-from rfpt_record.mcap_io import RecordingReader, TruncatedRecordingWarning
+from rfpt_record.mcap_reader import RecordingReader, TruncatedRecordingWarning
 from rfpt_common.node_params import bench_ros_args, normalize_namespace
 
 from rfpt_record.recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, import_message_type, bench_name, header_stamp_ns

@@ -39,7 +39,8 @@ from rfpt_common.contract import (COMMAND, INTERNALS, JOINT_STATES, LABEL_DELAY_
 from rfpt_common.cliutil import interruptible
 from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
 
-from rfpt_record.mcap_io import TruncatedRecordingWarning, read_joint_state_columns, read_metadata
+from rfpt_record.mcap_columns import read_joint_state_columns
+from rfpt_record.mcap_reader import TruncatedRecordingWarning, read_metadata
 
 #: Stamps below this are simulated time counted from 0 (lockstep); above, wall-clock time.
 SIM_TIME_LIMIT_NS = 10 ** 15  # ~11.6 days
@@ -118,7 +119,7 @@ def bench_namespace(path: str, metadata: dict | None = None) -> str:
     ReportError
         The file holds several benches and no recorded namespace says which.
     """
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
 
     meta = read_metadata(path) if metadata is None else metadata
     ns = meta.get('recorder', {}).get('namespace')
@@ -146,7 +147,7 @@ def load_run(path: str, namespace: str | None = None) -> dict:
     -------
     dict
         ``path``, ``internals``, ``joint_states``, ``reference``, ``command`` (columns from
-        :func:`rfpt_record.mcap_io.read_joint_state_columns`, duplicates by stamp removed),
+        :func:`rfpt_record.mcap_columns.read_joint_state_columns`, duplicates by stamp removed),
         ``metadata``, ``truncated``, ``problem``, ``t0_ns``, ``dt_s``, ``seconds``, ``steps``
         (s, or None), ``spring`` (bool or None), ``params`` (n, na, nb, deformation and
         multi-step start steps as known).

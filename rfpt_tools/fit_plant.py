@@ -39,7 +39,8 @@ def load_bag(path: str, window: tuple[float, float] | None = None) -> RunData:
     OSError
         The file cannot be read.
     """
-    from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
+    from rfpt_record.mcap_columns import read_joint_state_columns
+    from rfpt_record.mcap_reader import read_metadata
     from rfpt_record.report import SIM_TIME_LIMIT_NS, lookup_param, parse_bool, unique_by_stamp
 
     cols = unique_by_stamp(read_joint_state_columns(path, '/joint_states'))
@@ -243,7 +244,7 @@ def main(args=None) -> int:
     from mcap.exceptions import McapError
 
     from rfpt_controller.indices import parse_window
-    from rfpt_record.mcap_io import TruncatedRecordingWarning
+    from rfpt_record.mcap_reader import TruncatedRecordingWarning
 
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,

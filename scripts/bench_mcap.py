@@ -4,7 +4,7 @@
 Writes as fast as possible (no pacing) the message mix of one testbench control step:
 ``/joint_states`` (1 value + PWM), ``/rfpt/command`` (PWM), ``/rfpt/reference`` (3 labelled
 values) and ``/rfpt/internals`` (30 labelled values), each encoded from Python lists or
-numpy arrays through :class:`rfpt_record.mcap_io.McapRecorder`, then reads the file back.
+numpy arrays through :class:`rfpt_record.mcap_writer.McapRecorder`, then reads the file back.
 Prints messages per second for each compression and input kind, and the headroom against
 the 4 kHz the testbench needs. Not a test; run ``.venv/bin/python scripts/bench_mcap.py``.
 """
@@ -18,7 +18,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from rfpt_record import mcap_io  # noqa: E402
+from rfpt_record.mcap_columns import read_joint_state_columns  # noqa: E402
+from rfpt_record.mcap_reader import read_bag  # noqa: E402
+from rfpt_record.mcap_writer import McapRecorder  # noqa: E402
 
 INTERNAL_LABELS = (['e_rad', 'e_int_rad_s', 'qdd_des', 'D_1', 'D_2', 'D_3', 'y_hat_2',
                     'y_hat_3', 'qd_S', 'qdd_S', 'Q_pwm', 'trace_P', 'e_dot_rad_s',
@@ -35,8 +37,7 @@ def run(path: str, steps: int, compression: str, use_numpy: bool, fsync: bool) -
         internals = internals.tolist()
     t0_ns = time.monotonic_ns()
     start = time.perf_counter()
-    with mcap_io.McapRecorder(path, compression=compression, fsync=fsync,
-                              overwrite=True) as rec:
+    with McapRecorder(path, compression=compression, fsync=fsync, overwrite=True) as rec:
         for topic in TOPICS:
             rec.add_channel(topic, 'sensor_msgs/msg/JointState')
         for k in range(steps):
@@ -57,10 +58,10 @@ def run(path: str, steps: int, compression: str, use_numpy: bool, fsync: bool) -
     write_s = time.perf_counter() - start
     size_bytes = os.path.getsize(path)
     start = time.perf_counter()
-    cols = mcap_io.read_joint_state_columns(path, '/rfpt/internals')
+    cols = read_joint_state_columns(path, '/rfpt/internals')
     columns_s = time.perf_counter() - start
     start = time.perf_counter()
-    n_decoded = sum(1 for _ in mcap_io.read_bag(path))
+    n_decoded = sum(1 for _ in read_bag(path))
     decode_s = time.perf_counter() - start
     if cols['position'].shape != (steps, len(INTERNAL_LABELS)) or n_decoded != 4 * steps:
         raise RuntimeError('read-back mismatch')

@@ -351,7 +351,7 @@ def test_live_realtime_loop_outlives_a_far_future_stamp_and_a_burst(foreign):
 def _bag(path, n=2000, chunk=4096):
     """A recording with many chunks: joint states stamped k ms, position k."""
     from rfpt_common import cdr
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
 
     with McapRecorder(str(path), chunk_size_bytes=chunk, fsync=False) as rec:
         rec.add_channel('/joint_states', cdr.JOINT_STATE)
@@ -378,7 +378,8 @@ def _flip(path, offset):
 @pytest.mark.parametrize('where', ['data', 'header', 'header-no-summary'])
 def test_corrupt_chunk_costs_that_chunk_only_and_names_the_range(tmp_path, where):
     """Why 3: one flipped byte in chunk 5 of 92 lost every chunk after it."""
-    from rfpt_record.mcap_io import RecordingReader, read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
+    from rfpt_record.mcap_reader import RecordingReader
 
     bag = _bag(tmp_path / 'run.mcap')
     chunks = _chunks(bag)
@@ -406,7 +407,7 @@ def test_corrupt_chunk_costs_that_chunk_only_and_names_the_range(tmp_path, where
 def _run_bag(path, seconds=2.0, chunk=8192):
     """A recording of an offline run with the topics the tools read (no ROS)."""
     from rfpt_common import cdr
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
 
     ctrl, plant = RfptController(), GearMotorPlant()
     with McapRecorder(str(path), chunk_size_bytes=chunk, fsync=False) as rec:
@@ -553,7 +554,7 @@ def _alive(pid):
 
 def test_sigkill_of_rfpt_run_leaves_no_process_and_an_intact_recording(tmp_path):
     """Why 3: SIGKILL of rfpt-run left the controller and recorder running (recording the next run)."""
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
 
     bag = tmp_path / 'run.mcap'
     run = subprocess.Popen([_tool('run'), '--seconds', '30', '--record', str(bag), '--no-progress'],
@@ -604,7 +605,7 @@ def test_sigkill_of_rfpt_run_leaves_no_process_and_an_intact_recording(tmp_path)
 
 def test_recorder_refuses_a_second_runs_stamps(tmp_path, foreign):
     """Why 3: a second run on the domain was recorded into the old bag (stamps going backwards)."""
-    from rfpt_record.mcap_io import read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
 
     bag = tmp_path / 'run.mcap'
     rec = subprocess.Popen([_tool('record'), '-o', str(bag), '--topics', '/joint_states'],

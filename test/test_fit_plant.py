@@ -11,7 +11,7 @@ import pytest
 
 from rfpt_controller.params import CONTROLLER_PARAMS
 from rfpt_common.paramspec import load_ros_params_yaml
-from rfpt_record.mcap_io import McapRecorder
+from rfpt_record.mcap_writer import McapRecorder
 from rfpt_sim import experiment, fit_plant
 from rfpt_tools import fit_plant as fit_plant_tool
 from rfpt_sim.experiment import ExperimentConfig, run_experiment

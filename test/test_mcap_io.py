@@ -28,11 +28,12 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from rfpt_common import cdr, msgdefs
-from rfpt_record.mcap_io import (LEGACY_LOG_TIME_CLOCK, LOG_TIME_CLOCK, RECORDING_METADATA_NAME,
-                                 ROSBAG2_METADATA_NAME, McapRecorder,
-                                 RecordingError, RecordingReader, TruncatedRecordingWarning,
-                                 qos_profiles_yaml, read_bag, read_joint_state_columns,
-                                 read_metadata, recover_recording)
+from rfpt_record.mcap_columns import read_joint_state_columns
+from rfpt_record.mcap_format import (LEGACY_LOG_TIME_CLOCK, LOG_TIME_CLOCK, RECORDING_METADATA_NAME,
+                                     ROSBAG2_METADATA_NAME, qos_profiles_yaml)
+from rfpt_record.mcap_reader import RecordingReader, TruncatedRecordingWarning, read_bag, read_metadata
+from rfpt_record.mcap_recover import recover_recording
+from rfpt_record.mcap_writer import McapRecorder, RecordingError
 
 pytestmark = pytest.mark.unit
 
@@ -554,7 +555,7 @@ def test_truncated_at_arbitrary_offsets_reads_every_complete_chunk():
 CHILD = textwrap.dedent('''
     import sys, time
     sys.path.insert(0, {repo!r})
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
     rec = McapRecorder({path!r}, flush_period_s=0.5)
     for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
         rec.add_channel(topic, 'sensor_msgs/msg/JointState')

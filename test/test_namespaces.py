@@ -30,7 +30,7 @@ def offline(**controller):
 
 
 def test_two_namespaced_lockstep_benches_on_one_domain_match_offline(tmp_path):
-    from rfpt_record.mcap_io import read_metadata
+    from rfpt_record.mcap_reader import read_metadata
     from rfpt_record.report import load_run, run_indices
 
     tag = os.getpid() % 10000
@@ -86,7 +86,7 @@ def test_replay_into_another_namespace_and_report_finds_the_bench(tmp_path):
     import rclpy
 
     from rfpt_common.node_params import bench_ros_args
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
     from rfpt_record.replay_node import ReplayNode, replay_topic_name
     from rfpt_record.report import bench_namespace
 

@@ -204,7 +204,7 @@ def recorder_statuses(raw_diagnostics):
 
 
 def unique_stamps(path, topic):
-    from rfpt_record.mcap_io import read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
 
     return read_joint_state_columns(path, topic)['stamp_ns']
 
@@ -391,7 +391,7 @@ def _replay_attempt(live, attempt):
 
 
 def _messages_by_topic(path, topics=None):
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
 
     out = {}
     reader = RecordingReader(path)
@@ -446,14 +446,14 @@ def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
     assert now - 600 * 10 ** 9 < log_times['/joint_states'][0] < now
     # publish_time = the publisher's source timestamp: epoch ns, close to the reception (measured: Fast
     # DDS's reception time can be up to ~0.7 ms *before* the source timestamp of a reliable sample)
-    from rfpt_record.mcap_io import read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
     cols = read_joint_state_columns(bag, '/rfpt/internals')
     lag_ns = cols['log_time_ns'] - cols['publish_time_ns']
     assert lag_ns.min() > -10_000_000 and np.median(lag_ns) < 50_000_000, (lag_ns.min(), np.median(lag_ns))
 
 
 def test_sigint_leaves_complete_file_with_summary_and_metadata(live):
-    from rfpt_record.mcap_io import RecordingReader, read_metadata
+    from rfpt_record.mcap_reader import RecordingReader, read_metadata
 
     reader = RecordingReader(live['bag'])
     n = sum(1 for _ in reader.messages())
@@ -539,7 +539,7 @@ def test_identify_sane_fits_and_reproduces_the_controllers_rls(live):
 
 # --------------------------------------------------------------------------------------- replay
 def test_replay_publishes_the_messages_it_read(live, replayed):
-    from rfpt_record.mcap_io import read_metadata
+    from rfpt_record.mcap_reader import read_metadata
 
     original, _ = _messages_by_topic(live['bag'], LOOP_TOPICS)
     again, reader = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
@@ -589,7 +589,7 @@ def _is_subsequence(part, whole):
 
 
 def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, replayed):
-    from rfpt_record.mcap_io import TruncatedRecordingWarning, read_bag
+    from rfpt_record.mcap_reader import TruncatedRecordingWarning, read_bag
 
     full, _ = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
     part, reader = _messages_by_topic(replayed['killed'], LOOP_TOPICS)
@@ -620,7 +620,7 @@ def test_write_failure_during_recording_is_an_error_exit(replayed):
     # RLIMIT_FSIZE = 150 kB: the write that crosses it fails with EFBIG
     assert replayed['efbig_rc'] == 1, replayed['efbig_log']
     assert 'EFBIG' in replayed['efbig_log'] and 'File too large' in replayed['efbig_log']
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
     reader = RecordingReader(replayed['efbig'])
     assert sum(1 for _ in reader.messages()) > 0 and reader.truncated
 
@@ -690,7 +690,7 @@ def _padding_positions(data):
 
 
 def test_report_and_identify_reject_a_bag_without_loop_data(tmp_path):
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
 
     path = tmp_path / 'empty.mcap'
     with McapRecorder(path) as rec:
@@ -711,7 +711,8 @@ def test_recorder_node_in_process_api(tmp_path):
     from rfpt_common.contract import LOOP_SUB_QOS
     LOOP_QOS = LOOP_SUB_QOS.profile
     from rfpt_common import cdr
-    from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
+    from rfpt_record.mcap_columns import read_joint_state_columns
+    from rfpt_record.mcap_reader import read_metadata
     from rfpt_record.recorder_node import RecorderNode
     from sensor_msgs.msg import JointState
 
