@@ -16,7 +16,7 @@ EXECUTABLES = {
     'sim': 'rfpt_sim.sim_node:main',
     'run': 'rfpt_tools.run:main',
     'param': 'rfpt_tools.param_tool:main',
-    'record': 'rfpt_record.recorder_node:main',
+    'record': 'rfpt_record.recorder_cli:main',
     'replay': 'rfpt_record.replay_node:main',
     'report': 'rfpt_record.report:main',
     'identify': 'rfpt_record.identify:main',

@@ -29,9 +29,10 @@ File layout (see ``docs/RECORDING.md``)
   ``max(flush_period_s, time to fill one chunk)`` of data and the file reads back up to
   there with :class:`RecordingReader` (which never needs the footer).
 """
+import importlib.metadata
 import operator
 import os
-from typing import Iterable, Tuple, Union
+from typing import Dict, Iterable, Tuple, Union
 
 from rfpt_common import msgdefs
 
@@ -151,3 +152,27 @@ def rosbag2_serialized_metadata(file_name: str, topics: Iterable[Tuple[str, str,
                    'duration': dict(duration), 'message_count': total}],
         'custom_data': {}, 'ros_distro': ros_distro}
     return yaml.safe_dump(meta, sort_keys=False)
+
+
+def package_versions(distributions: Iterable[Tuple[str, str]], suffix: str = '') -> Dict[str, str]:
+    """Installed versions for the metadata records: ``{key + suffix: version}``.
+
+    Parameters
+    ----------
+    distributions : iterable of (str, str)
+        ``(key, distribution name)`` pairs, e.g. ``('mcap_ros2', 'mcap-ros2-support')``.
+    suffix : str, optional
+        Appended to each key (``'_version'`` in the ``rfpt_recording`` record).
+
+    Returns
+    -------
+    dict
+        The version of each distribution, ``'unknown'`` for one that is not installed.
+    """
+    out = {}
+    for key, distribution in distributions:
+        try:
+            out[key + suffix] = importlib.metadata.version(distribution)
+        except importlib.metadata.PackageNotFoundError:
+            out[key + suffix] = 'unknown'
+    return out

@@ -3,7 +3,6 @@
 The file layout it writes is described in :mod:`rfpt_record.mcap_format` and ``docs/RECORDING.md``.
 """
 import errno as errno_module
-import importlib.metadata
 import operator
 import os
 import platform
@@ -19,7 +18,7 @@ from mcap.writer import Writer as _McapWriter
 
 from rfpt_common import cdr, msgdefs
 from rfpt_record.mcap_format import (DEFAULT_QOS_PROFILES_YAML, LOG_TIME_CLOCK, RECORDING_LAYOUT_VERSION,
-                                     RECORDING_METADATA_NAME, ROSBAG2_METADATA_NAME, PathLike,
+                                     RECORDING_METADATA_NAME, ROSBAG2_METADATA_NAME, PathLike, package_versions,
                                      rosbag2_serialized_metadata)
 
 try:
@@ -303,19 +302,14 @@ class McapRecorder:
     def library_identifier() -> str:
         """Return the MCAP header ``library`` string of this writer."""
         import mcap
-        return f'rfpt_record.mcap_io (mcap-python/{getattr(mcap, "__version__", "?")})'
+        return f'rfpt_record.mcap_writer (mcap-python/{getattr(mcap, "__version__", "?")})'
 
     @staticmethod
     def _recording_metadata(log_time_clock: str = LOG_TIME_CLOCK) -> Dict[str, str]:
         mono_ns = time.monotonic_ns()
         real_ns = time.time_ns()
-        versions = {}
-        for key, distribution in (('mcap', 'mcap'), ('mcap_ros2', 'mcap-ros2-support'),
-                                  ('numpy', 'numpy')):
-            try:
-                versions[f'{key}_version'] = importlib.metadata.version(distribution)
-            except importlib.metadata.PackageNotFoundError:
-                versions[f'{key}_version'] = 'unknown'
+        versions = package_versions((('mcap', 'mcap'), ('mcap_ros2', 'mcap-ros2-support'), ('numpy', 'numpy')),
+                                    '_version')
         return {
             'layout_version': RECORDING_LAYOUT_VERSION,
             'log_time_clock': log_time_clock,

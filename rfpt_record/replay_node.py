@@ -10,7 +10,7 @@ selected; otherwise one Clock is synthesised each time the header stamps advance
 
 QoS: ``/joint_states`` and ``/rfpt/command`` best effort, everything else reliable, depth 1000 —
 the same reliability as the live publishers, so the same subscribers connect. ``--fast`` has no flow
-control (measured ~40 000 messages/s here): a subscriber that cannot keep up loses samples once its
+control (its rate: docs/RECORDING.md, "The recorder"): a subscriber that cannot keep up loses samples once its
 history (and the publisher's 1000) is full, as with ``ros2 bag play`` at a high rate. Waiting for
 acknowledgements every few hundred messages was tried and made a 40 s bag take 96 s (acks arrive
 with the heartbeat period), so ``--rate R`` is the way to replay faster but loss-free.
@@ -34,10 +34,10 @@ from rosgraph_msgs.msg import Clock
 
 from rfpt_common import cdr
 from rfpt_common.contract import CLOCK, RECORD_LOOP_SUB_QOS, RECORD_QOS
+from rfpt_common.node_params import bench_ros_args
+from rfpt_record.exact_cdr import header_stamp_ns
 from rfpt_record.mcap_reader import RecordingReader, TruncatedRecordingWarning
-from rfpt_common.node_params import bench_ros_args, normalize_namespace
-
-from rfpt_record.recorder_node import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, import_message_type, bench_name, header_stamp_ns
+from rfpt_record.recorder_params import BEST_EFFORT_TOPICS, GLOBAL_TOPICS, bench_name, import_message_type
 
 #: A message may go out this much before its due time (saves a sleep per message at 1 kHz).
 EARLY_NS = 300_000

@@ -37,7 +37,7 @@ def bench_recorder(domain_id: int, seconds: float = 10.0) -> dict:
     pubs = {t.root_name: node.create_publisher(JointState, t.root_name, t.pub_qos.profile)
             for t in (JOINT_STATES, COMMAND, INTERNALS)}
     labels = [f'value_{i}' for i in range(40)]
-    rec = subprocess.Popen([sys.executable, '-m', 'rfpt_record.recorder_node', '-o', path, '--summary-json',
+    rec = subprocess.Popen([sys.executable, '-m', 'rfpt_record.recorder_cli', '-o', path, '--summary-json',
                             summary_path, '--topics', *pubs], env=env, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
     try:

@@ -11,11 +11,12 @@ import os
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 from rfpt_common.paramspec import ParamTable, markdown_table, to_ros_params_yaml
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+from rfpt_record.recorder_params import RECORDER_PARAMS
 from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
 
 
 def main(args=None) -> int:
-    """Write ``config/controller.yaml``, ``config/sim.yaml`` and ``docs/PARAMETERS.md``."""
+    """Write ``config/{controller,sim,bridge,recorder,paper}.yaml`` and ``docs/PARAMETERS.md``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--write-config', action='store_true', help='regenerate the files')
     ap.add_argument('--root', default=os.path.join(os.path.dirname(__file__), '..'))
@@ -69,12 +70,14 @@ def generated_files() -> dict:
            'Node wiring:', '', markdown_table(CONTROLLER_NODE_PARAMS),
            '## Simulator node (`sim`) / plant', '', markdown_table(PLANT_PARAMS),
            'Node wiring:', '', markdown_table(SIM_NODE_PARAMS),
-           '## Serial bridge node (`bridge`)', '', markdown_table(BRIDGE_PARAMS)]
+           '## Serial bridge node (`bridge`)', '', markdown_table(BRIDGE_PARAMS),
+           '## Recorder node (`recorder`)', '', markdown_table(RECORDER_PARAMS)]
     return {
         'config/controller.yaml': (to_ros_params_yaml('controller', CONTROLLER_PARAMS)
                                    + _node_section(CONTROLLER_NODE_PARAMS)),
         'config/sim.yaml': to_ros_params_yaml('sim', PLANT_PARAMS) + _node_section(SIM_NODE_PARAMS),
         'config/bridge.yaml': to_ros_params_yaml('bridge', BRIDGE_PARAMS),
+        'config/recorder.yaml': to_ros_params_yaml('recorder', RECORDER_PARAMS),
         'config/paper.yaml': _paper_yaml(CONTROLLER_PARAMS),
         'docs/PARAMETERS.md': '\n'.join(doc),
     }

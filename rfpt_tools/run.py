@@ -288,7 +288,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                            'controller': cfg.controller, 'plant': cfg.plant}, fh)
             rec_log = os.path.join(logs, 'recorder.log')
             with open(rec_log, 'w', encoding='utf-8') as rec_out:
-                rec = subprocess.Popen([py, '-m', 'rfpt_record.recorder_node', '-o', record]
+                rec = subprocess.Popen([py, '-m', 'rfpt_record.recorder_cli', '-o', record]
                                        + (['--overwrite'] if overwrite else [])
                                        + ['--metadata-json', meta, '--summary-json', rec_summary_file,
                                           '--namespace', namespace or '/'] + (['--ros-args'] + sim_time if sim_time else []),

@@ -28,9 +28,11 @@ def test_config_yaml_round_trips_to_defaults():
     from rfpt_sim.params import SIM_NODE_PARAMS
 
     from rfpt_bridge.bridge_params import BRIDGE_PARAMS
+    from rfpt_record.recorder_params import RECORDER_PARAMS
 
     for node, tables in (('controller', (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)),
-                         ('sim', (PLANT_PARAMS, SIM_NODE_PARAMS)), ('bridge', (BRIDGE_PARAMS,))):
+                         ('sim', (PLANT_PARAMS, SIM_NODE_PARAMS)), ('bridge', (BRIDGE_PARAMS,)),
+                         ('recorder', (RECORDER_PARAMS,))):
         vals = load_ros_params_yaml(str(root / 'config' / f'{node}.yaml'), [node])
         assert set(vals) == {n for t in tables for n in t.names()}
         for table in tables:
@@ -93,11 +95,12 @@ def test_config_files_load_with_rclpy_every_float_a_double():
 
     from rfpt_bridge.bridge_params import BRIDGE_PARAMS
     from rfpt_controller.params import CONTROLLER_NODE_PARAMS
+    from rfpt_record.recorder_params import RECORDER_PARAMS
     from rfpt_sim.params import SIM_NODE_PARAMS
 
     tables = {'controller.yaml': (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS),
               'sim.yaml': (PLANT_PARAMS, SIM_NODE_PARAMS), 'bridge.yaml': (BRIDGE_PARAMS,),
-              'paper.yaml': (CONTROLLER_PARAMS,)}
+              'recorder.yaml': (RECORDER_PARAMS,), 'paper.yaml': (CONTROLLER_PARAMS,)}
     wanted = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
               bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
     import yaml

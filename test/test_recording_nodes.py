@@ -139,7 +139,7 @@ class Collector:
 
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from rfpt_record.recorder_node import import_message_type
+        from rfpt_record.recorder_params import import_message_type
 
         # deep reader history: a fast replay (~35 000 messages/s) must survive this process
         # being descheduled for a while on a loaded machine (depth 1000 lost a quarter once)
@@ -239,7 +239,7 @@ def _live_attempt(tmp, attempt, collector):
     summary = tmp / f'run{attempt}_recorder.json'
     sim_summary = tmp / f'run{attempt}_sim.json'
     try:
-        procs.start('recorder', ['-m', 'rfpt_record.recorder_node', '-o', str(bag), '--summary-json', str(summary),
+        procs.start('recorder', ['-m', 'rfpt_record.recorder_cli', '-o', str(bag), '--summary-json', str(summary),
                                  '--metadata', f'test_attempt={attempt}', '--ros-args', '-p',
                                  'diagnostics_period_s:=0.2'])
         procs.start('controller', ['-m', 'rfpt_controller.controller_node'])
@@ -350,11 +350,11 @@ def _replay_attempt(live, attempt):
         resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
 
     try:
-        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_node', '-o', str(killed), *topics, '--ros-args',
+        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_cli', '-o', str(killed), *topics, '--ros-args',
                                    '-p', 'diagnostics_period_s:=0.2'])
-        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_node', '-o', str(complete), '--summary-json',
+        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_cli', '-o', str(complete), '--summary-json',
                                      str(complete_json), *topics])
-        procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_node', '-o', str(efbig), *topics],
+        procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_cli', '-o', str(efbig), *topics],
                     preexec_fn=limit_file_size)
         for name in ('rec_killed', 'rec_complete', 'rec_efbig'):
             procs.wait_log(name, 'rfpt-record: recording to')
@@ -628,16 +628,33 @@ def test_write_failure_during_recording_is_an_error_exit(replayed):
 # --------------------------------------------------------------------------------------- errors
 @pytest.mark.parametrize('path, text', [('/dev/full', 'ENOSPC'), ('/nonexistent-dir/x.mcap', 'ENOENT')])
 def test_unwritable_output_is_a_clear_error(path, text):
-    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_node', '-o', path], cwd=REPO,
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_cli', '-o', path], cwd=REPO,
                           env=child_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert text in proc.stderr and path in proc.stderr
 
 
+def test_recorder_loads_its_generated_parameter_file(tmp_path):
+    """config/recorder.yaml (generated from RECORDER_PARAMS) is what `--params-file` takes."""
+    text = (REPO / 'config' / 'recorder.yaml').read_text(encoding='utf-8')
+    edited = (text.replace("compression: 'zstd'", "compression: 'lz4'").replace('duration_s: 0.0', 'duration_s: 0.5')
+              .replace("capture_parameters_from: 'controller sim'", "capture_parameters_from: ''"))
+    assert "compression: 'lz4'" in edited and 'duration_s: 0.5' in edited
+    params = tmp_path / 'recorder.yaml'
+    params.write_text(edited, encoding='utf-8')
+    bag = tmp_path / 'p.mcap'
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_cli', '-o', str(bag), '--topics', '/diagnostics',
+                           '--ros-args', '--params-file', str(params)], cwd=REPO, env=child_env(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    from rfpt_record.mcap_reader import read_metadata
+    assert read_metadata(bag)['recorder']['compression'] == 'lz4'
+
+
 def test_canonicalizer_matches_exact_encoder_on_padded_raw_bytes():
     """rmw-style buffers (garbage padding, trailing bytes) → the exact CDR of the same message."""
     from rfpt_common import cdr
-    from rfpt_record.recorder_node import JointStateCanonicalizer
+    from rfpt_record.exact_cdr import JointStateCanonicalizer
 
     rng = np.random.default_rng(7)
     canon = JointStateCanonicalizer()
@@ -766,7 +783,7 @@ def test_outputs_of_earlier_runs_are_kept_without_overwrite(live, tmp_path):
                           timeout=120).returncode == 0
     kept = tmp_path / 'summary.json'
     kept.write_text('{"mine": 1}')
-    for args in (['rfpt_record.recorder_node', '-o', str(tmp_path / 'x.mcap'), '--summary-json', str(kept)],
+    for args in (['rfpt_record.recorder_cli', '-o', str(tmp_path / 'x.mcap'), '--summary-json', str(kept)],
                  ['rfpt_bridge.emulator', '--link', str(tmp_path / 'tty'), '--summary-file', str(kept)]):
         proc = subprocess.run([sys.executable, '-m'] + args, cwd=REPO, capture_output=True, text=True, timeout=60)
         assert proc.returncode == 2 and 'exists' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
