@@ -34,9 +34,16 @@ from rfpt_common.cliutil import interruptible
 from rfpt_common.contract import LABEL_QDD_MODEL, LABEL_QDD_S
 from rfpt_controller.hammerstein import HammersteinRegressor, RecursiveLeastSquares, n_hammerstein_params
 from rfpt_controller.indices import parse_window
+from rfpt_controller.params import CONTROLLER_PARAMS
 
 from rfpt_record.mcap_reader import TruncatedRecordingWarning
 from rfpt_record.report import ReportError, column, lookup_param, load_run
+
+#: The controller parameters of the model orders (n, n_a, n_b) and of its RLS (p0, λ, trace guard).
+ORDER_PARAMS = ('hammerstein_n', 'hammerstein_na', 'hammerstein_nb')
+RLS_PARAMS = ('rls_p0', 'rls_forgetting', 'rls_trace_max')
+#: Orders fitted by default and assumed for a recording without the controller's parameters.
+DEFAULT_ORDERS = tuple(CONTROLLER_PARAMS[key].default for key in ORDER_PARAMS)
 
 
 def identification_data(path: str, window: tuple[float, float] | None = None) -> dict:
@@ -137,8 +144,7 @@ def fit_order(data: dict, n: int, na: int, nb: int, method: str = 'batch', split
         e = y - psi @ theta
     elif method == 'rls':
         p = rls_params or {}
-        rls = RecursiveLeastSquares(size, p.get('rls_p0', 100.0), p.get('rls_forgetting', 1.0),
-                                    p.get('rls_trace_max', 1e9))
+        rls = RecursiveLeastSquares(size, *(p.get(key, CONTROLLER_PARAMS[key].default) for key in RLS_PARAMS))
         e = np.empty(y.size)
         for i in range(y.size):
             rls.update(psi[i], y[i])
@@ -158,7 +164,7 @@ def fit_order(data: dict, n: int, na: int, nb: int, method: str = 'batch', split
 
 def _rls_params(meta: dict) -> dict:
     out = {}
-    for key in ('rls_p0', 'rls_forgetting', 'rls_trace_max'):
+    for key in RLS_PARAMS:
         value = lookup_param(meta, key, ('parameters/controller', 'run_parameters'))
         try:
             if value is not None:
@@ -170,7 +176,7 @@ def _rls_params(meta: dict) -> dict:
 
 def _recorded_orders(meta: dict) -> tuple | None:
     vals = []
-    for key in ('hammerstein_n', 'hammerstein_na', 'hammerstein_nb'):
+    for key in ORDER_PARAMS:
         v = lookup_param(meta, key, ('parameters/controller', 'run_parameters'))
         try:
             vals.append(int(v))
@@ -212,9 +218,10 @@ def main(args=None) -> int:
     """Entry point of ``identify`` / ``rfpt-identify``. Exit codes: 0 ok, 1 unusable bag, 2 bad arguments."""
     ap = argparse.ArgumentParser(prog='rfpt-identify', description=__doc__.splitlines()[0])
     ap.add_argument('file', help='MCAP recording')
-    ap.add_argument('--n', type=int, nargs='+', default=[2], metavar='N', help='polynomial order(s) (default 2)')
-    ap.add_argument('--na', type=int, nargs='+', default=[3], metavar='NA', help='AR order(s) (default 3)')
-    ap.add_argument('--nb', type=int, nargs='+', default=[3], metavar='NB', help='input order(s) (default 3)')
+    n, na, nb = DEFAULT_ORDERS
+    ap.add_argument('--n', type=int, nargs='+', default=[n], metavar='N', help=f'polynomial order(s) (default {n})')
+    ap.add_argument('--na', type=int, nargs='+', default=[na], metavar='NA', help=f'AR order(s) (default {na})')
+    ap.add_argument('--nb', type=int, nargs='+', default=[nb], metavar='NB', help=f'input order(s) (default {nb})')
     ap.add_argument('--method', choices=('batch', 'rls'), default='batch', help='batch LS (default) or RLS')
     ap.add_argument('--split', type=float, default=0.7, metavar='F',
                     help='fit on the first F of the rows, validate on the rest (default 0.7; 1: no validation)')
@@ -244,7 +251,7 @@ def main(args=None) -> int:
         print(f'rfpt-identify: error: {exc}', file=sys.stderr)
         return 1
     rls_params = _rls_params(data['metadata'])
-    recorded = _recorded_orders(data['metadata']) or (2, 3, 3)
+    recorded = _recorded_orders(data['metadata']) or DEFAULT_ORDERS
     results = []
     for n, na, nb in itertools.product(sorted(set(ns.n)), sorted(set(ns.na)), sorted(set(ns.nb))):
         res = fit_order(data, n, na, nb, ns.method, ns.split, rls_params)

@@ -38,6 +38,7 @@ from rfpt_common.contract import (COMMAND, INTERNALS, JOINT_STATES, LABEL_DELAY_
                                   LABEL_QDD_N, LABEL_QDD_S, LABEL_Q_N, REFERENCE)
 from rfpt_common.cliutil import interruptible
 from rfpt_controller.indices import default_window, paper_summary, parse_window, tracking_indices
+from rfpt_controller.params import CONTROLLER_PARAMS
 
 from rfpt_record.mcap_columns import read_joint_state_columns
 from rfpt_record.mcap_reader import TruncatedRecordingWarning, read_metadata
@@ -46,6 +47,8 @@ from rfpt_record.mcap_reader import TruncatedRecordingWarning, read_metadata
 SIM_TIME_LIMIT_NS = 10 ** 15  # ~11.6 days
 
 FIGURES = ('position_error.png', 'velocity_acceleration.png', 'deformation.png', 'rls.png')
+#: Controller parameters the figures need (from the recording, else CONTROLLER_PARAMS' defaults).
+REPORT_PARAMS = ('hammerstein_n', 'hammerstein_na', 'hammerstein_nb', 'deformation_start_step', 'multistep_start_step')
 
 
 class ReportError(ValueError):
@@ -195,8 +198,9 @@ def load_run(path: str, namespace: str | None = None) -> dict:
         spring = lookup_param(meta, 'spring', sim_recs)
     run['spring'] = parse_bool(spring) if spring is not None else None
     params = {}
-    for key, default in (('hammerstein_n', 2), ('hammerstein_na', 3), ('hammerstein_nb', 3),
-                         ('deformation_start_step', 1500), ('multistep_start_step', 12500)):
+    # a recording without the controller's parameters: the controller's defaults
+    for key in REPORT_PARAMS:
+        default = CONTROLLER_PARAMS[key].default
         value = lookup_param(meta, key, ctrl_recs)
         try:
             params[key] = int(value) if value is not None else default
