@@ -8,7 +8,8 @@ py="${PYTHON:-python3.11}"
 command -v "$py" >/dev/null 2>&1 || py=python3
 venv="$here/.venv"
 stamp="$venv/.rfpt-setup-stamp"
-want="$(cat requirements.txt requirements-lock.txt setup.py setup.cfg package.xml | sha256sum | cut -d' ' -f1)"
+# rfpt_common/packaging.py: setup.py reads the executables from it (a changed entry point reinstalls)
+want="$(cat requirements.txt requirements-lock.txt setup.py setup.cfg package.xml rfpt_common/packaging.py | sha256sum | cut -d' ' -f1)"
 # The firmware core built for the host (librfpt_fw.so): what rfpt-emulator and
 # `rfpt-run --plant emulator` drive. Only the library (seconds); scripts/test.sh builds the tests too.
 # Without cmake or a C++ compiler the rest works and rfpt-emulator says what is missing.
