@@ -26,7 +26,8 @@ DOMAINS = ('rfpt_controller', 'rfpt_sim', 'rfpt_bridge', 'rfpt_record')
 SIDEWAYS = {
     ('rfpt_sim', 'rfpt_controller'): 'the offline experiment runner closes the controller loop around the plant',
     ('rfpt_bridge', 'rfpt_sim'): 'the board emulator drives the plant',
-    ('rfpt_record', 'rfpt_controller'): 'report uses the Table 1 indices, identify the Hammerstein model',
+    ('rfpt_record', 'rfpt_controller'): 'report uses the Table 1 indices, identify the Hammerstein model, '
+                                        "both the controller's parameter defaults",
 }
 
 
