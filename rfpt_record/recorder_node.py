@@ -4,11 +4,12 @@ Data path (docs/DESIGN.md §6, docs/RECORDING.md)
 -------------------------------------------
 * **Receive thread**: one wait set over all recorded subscriptions (hidden from the executor, as
   in :mod:`rfpt_common.fast_loop`); each wake-up drains every subscription with
-  ``take_message(raw=True)`` (far cheaper than a deserialising take: docs/RECORDING.md, "The
-  recorder"), then sleeps ``RECEIVE_BATCH_S`` so one wake-up serves several messages. Each sample
-  goes to :meth:`rfpt_record.recorder_pipeline.RecordPipeline.accept`: MCAP ``log_time`` is the
-  sample's DDS reception time (rmw ``received_timestamp``, epoch ns), so batching does not blur it,
-  as rosbag2 Jazzy records it; with ``use_sim_time`` it is the simulated time at the take (as
+  ``take_message(raw=True)`` (far cheaper than a deserialising take: docs/BENCHMARKS.md,
+  "Measurements behind choices in the code"), then sleeps ``RECEIVE_BATCH_S`` so one wake-up
+  serves several messages. Each sample goes to
+  :meth:`rfpt_record.recorder_pipeline.RecordPipeline.accept`: MCAP ``log_time`` is the sample's
+  DDS reception time (rmw ``received_timestamp``, epoch ns), so batching does not blur it, as
+  rosbag2 Jazzy records it; with ``use_sim_time`` it is the simulated time at the take (as
   ``ros2 bag record --use-sim-time``). It is never earlier than the topic's previous ``log_time``
   (file order = log_time order per topic even when a reliable reader held samples back for a
   retransmission). ``publish_time`` is the publisher's rmw ``source_timestamp``; header stamps stay
@@ -163,8 +164,8 @@ class RecorderNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback, clock=steady)
         # Two service clients per watched node, created now, before the loop runs (clients created
-        # mid-run coincided with lost best-effort samples: docs/RECORDING.md, "The recorder"), and
-        # AsyncParameterClient would add four more clients per node.
+        # mid-run coincided with lost best-effort samples: docs/BENCHMARKS.md, "Measurements behind
+        # choices in the code"), and AsyncParameterClient would add four more clients per node.
         clients = {name: (self.create_client(ListParameters, f'{name}/list_parameters'),
                           self.create_client(GetParameters, f'{name}/get_parameters'))
                    for name in values['capture_parameters_from'].replace(',', ' ').split()}
@@ -189,8 +190,9 @@ class RecorderNode(Node):
 
         ``log_time`` is the DDS reception time of the sample (rmw ``received_timestamp``, system
         clock, epoch ns), so batching takes (a wake-up per ``RECEIVE_BATCH_S`` instead of one per
-        message; its CPU saving: docs/RECORDING.md, "The recorder") does not blur the timing; under
-        ``use_sim_time`` it is the simulated time at the take (rosbag2's choice too).
+        message; its CPU saving: docs/BENCHMARKS.md, "Measurements behind choices in the code") does
+        not blur the timing; under ``use_sim_time`` it is the simulated time at the take (rosbag2's
+        choice too).
         """
         ctx = self.context
         entries = [(t.handle, t.msg_type, t) for t in self.topics]

@@ -10,10 +10,11 @@ selected; otherwise one Clock is synthesised each time the header stamps advance
 
 QoS: ``/joint_states`` and ``/rfpt/command`` best effort, everything else reliable, depth 1000 —
 the same reliability as the live publishers, so the same subscribers connect. ``--fast`` has no flow
-control (its rate: docs/RECORDING.md, "The recorder"): a subscriber that cannot keep up loses samples once its
-history (and the publisher's 1000) is full, as with ``ros2 bag play`` at a high rate. Waiting for
-acknowledgements every few hundred messages was tried and made a 40 s bag take 96 s (acks arrive
-with the heartbeat period), so ``--rate R`` is the way to replay faster but loss-free.
+control: a subscriber that cannot keep up loses samples once its history (and the publisher's 1000)
+is full, as with ``ros2 bag play`` at a high rate. Waiting for acknowledgements every few hundred
+messages was tried and was far slower (acks arrive with the heartbeat period; figures in
+docs/BENCHMARKS.md, "Measurements behind choices in the code"), so ``--rate R`` is the way to
+replay faster but loss-free.
 
 Exit codes: 0 done (or SIGINT), 1 unreadable file, 2 bad arguments.
 """

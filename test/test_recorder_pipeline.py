@@ -19,6 +19,8 @@ from rfpt_record.recorder_params import DEFAULT_SUBSCRIBE, RECORDER_PARAMS, offe
 from rfpt_record.recorder_pipeline import (ParameterCapture, RecordPipeline, TopicState, flatten_metadata,
                                            metadata_text)
 
+pytestmark = pytest.mark.unit
+
 JS, CLOCK, DIAG = cdr.JOINT_STATE, cdr.CLOCK, cdr.DIAGNOSTIC_ARRAY
 
 
