@@ -139,7 +139,7 @@ class Collector:
 
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from rfpt_record.recorder_node import import_message_type
+        from rfpt_record.recorder_params import import_message_type
 
         # deep reader history: a fast replay (~35 000 messages/s) must survive this process
         # being descheduled for a while on a loaded machine (depth 1000 lost a quarter once)
@@ -204,7 +204,7 @@ def recorder_statuses(raw_diagnostics):
 
 
 def unique_stamps(path, topic):
-    from rfpt_record.mcap_io import read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
 
     return read_joint_state_columns(path, topic)['stamp_ns']
 
@@ -239,7 +239,7 @@ def _live_attempt(tmp, attempt, collector):
     summary = tmp / f'run{attempt}_recorder.json'
     sim_summary = tmp / f'run{attempt}_sim.json'
     try:
-        procs.start('recorder', ['-m', 'rfpt_record.recorder_node', '-o', str(bag), '--summary-json', str(summary),
+        procs.start('recorder', ['-m', 'rfpt_record.recorder_cli', '-o', str(bag), '--summary-json', str(summary),
                                  '--metadata', f'test_attempt={attempt}', '--ros-args', '-p',
                                  'diagnostics_period_s:=0.2'])
         procs.start('controller', ['-m', 'rfpt_controller.controller_node'])
@@ -350,11 +350,11 @@ def _replay_attempt(live, attempt):
         resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
 
     try:
-        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_node', '-o', str(killed), *topics, '--ros-args',
+        procs.start('rec_killed', ['-m', 'rfpt_record.recorder_cli', '-o', str(killed), *topics, '--ros-args',
                                    '-p', 'diagnostics_period_s:=0.2'])
-        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_node', '-o', str(complete), '--summary-json',
+        procs.start('rec_complete', ['-m', 'rfpt_record.recorder_cli', '-o', str(complete), '--summary-json',
                                      str(complete_json), *topics])
-        procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_node', '-o', str(efbig), *topics],
+        procs.start('rec_efbig', ['-m', 'rfpt_record.recorder_cli', '-o', str(efbig), *topics],
                     preexec_fn=limit_file_size)
         for name in ('rec_killed', 'rec_complete', 'rec_efbig'):
             procs.wait_log(name, 'rfpt-record: recording to')
@@ -391,7 +391,7 @@ def _replay_attempt(live, attempt):
 
 
 def _messages_by_topic(path, topics=None):
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
 
     out = {}
     reader = RecordingReader(path)
@@ -446,14 +446,14 @@ def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
     assert now - 600 * 10 ** 9 < log_times['/joint_states'][0] < now
     # publish_time = the publisher's source timestamp: epoch ns, close to the reception (measured: Fast
     # DDS's reception time can be up to ~0.7 ms *before* the source timestamp of a reliable sample)
-    from rfpt_record.mcap_io import read_joint_state_columns
+    from rfpt_record.mcap_columns import read_joint_state_columns
     cols = read_joint_state_columns(bag, '/rfpt/internals')
     lag_ns = cols['log_time_ns'] - cols['publish_time_ns']
     assert lag_ns.min() > -10_000_000 and np.median(lag_ns) < 50_000_000, (lag_ns.min(), np.median(lag_ns))
 
 
 def test_sigint_leaves_complete_file_with_summary_and_metadata(live):
-    from rfpt_record.mcap_io import RecordingReader, read_metadata
+    from rfpt_record.mcap_reader import RecordingReader, read_metadata
 
     reader = RecordingReader(live['bag'])
     n = sum(1 for _ in reader.messages())
@@ -539,7 +539,7 @@ def test_identify_sane_fits_and_reproduces_the_controllers_rls(live):
 
 # --------------------------------------------------------------------------------------- replay
 def test_replay_publishes_the_messages_it_read(live, replayed):
-    from rfpt_record.mcap_io import read_metadata
+    from rfpt_record.mcap_reader import read_metadata
 
     original, _ = _messages_by_topic(live['bag'], LOOP_TOPICS)
     again, reader = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
@@ -589,7 +589,7 @@ def _is_subsequence(part, whole):
 
 
 def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, replayed):
-    from rfpt_record.mcap_io import TruncatedRecordingWarning, read_bag
+    from rfpt_record.mcap_reader import TruncatedRecordingWarning, read_bag
 
     full, _ = _messages_by_topic(replayed['complete'], LOOP_TOPICS)
     part, reader = _messages_by_topic(replayed['killed'], LOOP_TOPICS)
@@ -620,7 +620,7 @@ def test_write_failure_during_recording_is_an_error_exit(replayed):
     # RLIMIT_FSIZE = 150 kB: the write that crosses it fails with EFBIG
     assert replayed['efbig_rc'] == 1, replayed['efbig_log']
     assert 'EFBIG' in replayed['efbig_log'] and 'File too large' in replayed['efbig_log']
-    from rfpt_record.mcap_io import RecordingReader
+    from rfpt_record.mcap_reader import RecordingReader
     reader = RecordingReader(replayed['efbig'])
     assert sum(1 for _ in reader.messages()) > 0 and reader.truncated
 
@@ -628,16 +628,33 @@ def test_write_failure_during_recording_is_an_error_exit(replayed):
 # --------------------------------------------------------------------------------------- errors
 @pytest.mark.parametrize('path, text', [('/dev/full', 'ENOSPC'), ('/nonexistent-dir/x.mcap', 'ENOENT')])
 def test_unwritable_output_is_a_clear_error(path, text):
-    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_node', '-o', path], cwd=REPO,
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_cli', '-o', path], cwd=REPO,
                           env=child_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert text in proc.stderr and path in proc.stderr
 
 
+def test_recorder_loads_its_generated_parameter_file(tmp_path):
+    """config/recorder.yaml (generated from RECORDER_PARAMS) is what `--params-file` takes."""
+    text = (REPO / 'config' / 'recorder.yaml').read_text(encoding='utf-8')
+    edited = (text.replace("compression: 'zstd'", "compression: 'lz4'").replace('duration_s: 0.0', 'duration_s: 0.5')
+              .replace("capture_parameters_from: 'controller sim'", "capture_parameters_from: ''"))
+    assert "compression: 'lz4'" in edited and 'duration_s: 0.5' in edited
+    params = tmp_path / 'recorder.yaml'
+    params.write_text(edited, encoding='utf-8')
+    bag = tmp_path / 'p.mcap'
+    proc = subprocess.run([sys.executable, '-m', 'rfpt_record.recorder_cli', '-o', str(bag), '--topics', '/diagnostics',
+                           '--ros-args', '--params-file', str(params)], cwd=REPO, env=child_env(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    from rfpt_record.mcap_reader import read_metadata
+    assert read_metadata(bag)['recorder']['compression'] == 'lz4'
+
+
 def test_canonicalizer_matches_exact_encoder_on_padded_raw_bytes():
     """rmw-style buffers (garbage padding, trailing bytes) → the exact CDR of the same message."""
     from rfpt_common import cdr
-    from rfpt_record.recorder_node import JointStateCanonicalizer
+    from rfpt_record.exact_cdr import JointStateCanonicalizer
 
     rng = np.random.default_rng(7)
     canon = JointStateCanonicalizer()
@@ -690,7 +707,7 @@ def _padding_positions(data):
 
 
 def test_report_and_identify_reject_a_bag_without_loop_data(tmp_path):
-    from rfpt_record.mcap_io import McapRecorder
+    from rfpt_record.mcap_writer import McapRecorder
 
     path = tmp_path / 'empty.mcap'
     with McapRecorder(path) as rec:
@@ -711,7 +728,8 @@ def test_recorder_node_in_process_api(tmp_path):
     from rfpt_common.contract import LOOP_SUB_QOS
     LOOP_QOS = LOOP_SUB_QOS.profile
     from rfpt_common import cdr
-    from rfpt_record.mcap_io import read_joint_state_columns, read_metadata
+    from rfpt_record.mcap_columns import read_joint_state_columns
+    from rfpt_record.mcap_reader import read_metadata
     from rfpt_record.recorder_node import RecorderNode
     from sensor_msgs.msg import JointState
 
@@ -765,7 +783,7 @@ def test_outputs_of_earlier_runs_are_kept_without_overwrite(live, tmp_path):
                           timeout=120).returncode == 0
     kept = tmp_path / 'summary.json'
     kept.write_text('{"mine": 1}')
-    for args in (['rfpt_record.recorder_node', '-o', str(tmp_path / 'x.mcap'), '--summary-json', str(kept)],
+    for args in (['rfpt_record.recorder_cli', '-o', str(tmp_path / 'x.mcap'), '--summary-json', str(kept)],
                  ['rfpt_bridge.emulator', '--link', str(tmp_path / 'tty'), '--summary-file', str(kept)]):
         proc = subprocess.run([sys.executable, '-m'] + args, cwd=REPO, capture_output=True, text=True, timeout=60)
         assert proc.returncode == 2 and 'exists' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
