@@ -25,5 +25,5 @@ EXECUTABLES = {
     'bench': 'rfpt_tools.bench:main',
     'sweep': 'rfpt_tools.sweep:main',
     'fit-plant': 'rfpt_tools.fit_plant:main',
-    'protocol-bench': 'rfpt_bridge.protocol:main',
+    'protocol-bench': 'rfpt_bridge.protocol_bench:main',
 }

@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rfpt_bridge import protocol as P
+from rfpt_bridge import protocol_bench
 
 pytestmark = pytest.mark.unit
 
@@ -323,7 +324,7 @@ def test_invalid_vectors_rejected(v):
 
 
 def _random_frame(rng: random.Random) -> P.Frame:
-    return P._random_frame(rng)
+    return protocol_bench._random_frame(rng)
 
 
 def test_round_trip_random_frames():
