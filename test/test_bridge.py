@@ -27,12 +27,13 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from rfpt_bridge import fw_core  # noqa: E402
-from rfpt_bridge.bridge_node import LatencyHistogram, start_bridge_process  # noqa: E402
+from rfpt_bridge.processes import start_bridge_process  # noqa: E402
 from rfpt_bridge.emulator import ByteFaulter, start_emulator_process  # noqa: E402
 from rfpt_common.contract import LOOP_SUB_QOS  # noqa: E402
 
 LOOP_QOS = LOOP_SUB_QOS.profile
 from rfpt_common.fast_loop import DirectSubscription  # noqa: E402
+from rfpt_common.stats import LatencyHistogram  # noqa: E402
 from rfpt_common.cdr import decode_joint_state, encode_joint_state_fields  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -701,7 +702,7 @@ def test_emulated_board_reports_the_plants_edge_velocity():
 
 
 def test_process_helpers_validate_before_starting(tmp_path):
-    from rfpt_bridge.bridge_node import bridge_command
+    from rfpt_bridge.processes import bridge_command
     from rfpt_bridge.emulator import emulator_command, main as emulator_main
     from rfpt_common.paramspec import ParamError
 
@@ -722,7 +723,7 @@ def test_tlm_joint_state_velocity_only_with_edge_timing():
     """velocity = [counts/s × 2π/cpr] with the EDGE_VELOCITY flag; none without (a board that
     cannot time edges: the controller falls back and says so)."""
     from rfpt_bridge import protocol as P
-    from rfpt_bridge.bridge_node import tlm_joint_state
+    from rfpt_bridge.serial_link import tlm_joint_state
 
     rad = 2.0 * math.pi / 8384
     with_edges = P.Telemetry(1, 2, encoder_counts=10, pwm_applied=-7,
@@ -755,7 +756,7 @@ def test_link_talks_to_a_version_2_board_without_velocity():
     import tty
 
     from rfpt_bridge import protocol as P
-    from rfpt_bridge.bridge_node import SerialLink, tlm_joint_state
+    from rfpt_bridge.serial_link import SerialLink, tlm_joint_state
     from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 
     master, slave = pty.openpty()
