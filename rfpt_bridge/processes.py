@@ -1,16 +1,21 @@
-"""Run the bridge as a child process (``rfpt-run --plant serial|emulator``, tests, docs/BENCH.md).
+"""Run the bridge and the emulated board as child processes (``rfpt-run --plant serial|emulator``, tests,
+docs/BENCH.md).
 
-Plain Python, no rclpy: the command line is built and validated here, the child imports rclpy.
+Plain Python, no rclpy: the command lines are built and validated here; the bridge child imports rclpy.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import time
 from typing import List, Mapping, Optional, Sequence
+
+from rfpt_sim.params import PLANT_PARAMS
 
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 
-__all__ = ['bridge_command', 'start_bridge_process']
+__all__ = ['bridge_command', 'start_bridge_process', 'emulator_command', 'wait_for_port', 'start_emulator_process']
 
 
 def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
@@ -65,3 +70,122 @@ def start_bridge_process(port: str, params: Optional[Mapping[str, object]] = Non
         writes ``summary_file`` and exits).
     """
     return subprocess.Popen(bridge_command(port, params, extra_args), **popen_kwargs)
+
+
+def _param_text(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def emulator_command(plant_overrides: Optional[Mapping[str, object]] = None,
+                     link_path: Optional[str] = None,
+                     extra_args: Sequence[str] = ()) -> List[str]:
+    """argv that runs the emulator in a child process with this interpreter.
+
+    Parameters
+    ----------
+    plant_overrides : mapping, optional
+        Plant parameters (validated here, passed as ``--set NAME=VALUE``).
+    link_path : str, optional
+        ``--link`` path.
+    extra_args : sequence of str
+        More CLI flags (fault injection, ``--seconds`` ...).
+
+    Returns
+    -------
+    list of str
+        The command line.
+
+    Raises
+    ------
+    ParamError
+        If a plant override is invalid.
+    """
+    overrides = dict(plant_overrides or {})
+    PLANT_PARAMS.validate(overrides)
+    cmd = [sys.executable, '-m', 'rfpt_bridge.emulator']
+    if link_path:
+        cmd += ['--link', str(link_path)]
+    for name, value in overrides.items():
+        cmd += ['--set', f'{name}={_param_text(value)}']
+    cmd += [str(a) for a in extra_args]
+    return cmd
+
+
+def wait_for_port(link_path: str, timeout_s: float = 10.0,
+                  proc: Optional[subprocess.Popen] = None) -> str:
+    """Wait until ``link_path`` resolves to a live pseudo-terminal.
+
+    Parameters
+    ----------
+    link_path : str
+        The emulator's ``--link`` path.
+    timeout_s : float
+        Give up after this long.
+    proc : subprocess.Popen, optional
+        The emulator process; its death ends the wait early.
+
+    Returns
+    -------
+    str
+        The slave path the link points to.
+
+    Raises
+    ------
+    RuntimeError
+        If the process exited or the timeout passed.
+    """
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f'emulator exited with code {proc.returncode} before its port came up')
+        if os.path.exists(link_path):
+            return os.path.realpath(link_path)
+        time.sleep(0.01)
+    raise RuntimeError(f'emulator port {link_path} did not appear within {timeout_s} s')
+
+
+def start_emulator_process(plant_overrides: Optional[Mapping[str, object]], link_path: str,
+                           extra_args: Sequence[str] = (), *, wait_s: float = 10.0,
+                           **popen_kwargs) -> subprocess.Popen:
+    """Start ``rfpt-emulator`` as a child process serving ``link_path``.
+
+    Parameters
+    ----------
+    plant_overrides : mapping or None
+        Plant parameters (``rfpt_sim.params.PLANT_PARAMS`` names), e.g. ``{'spring_enabled': True}``.
+    link_path : str
+        Symlink the emulator keeps pointing at its pseudo-terminal; give it to the bridge as
+        ``--ros-args -p port:=<link_path>``. A stale file there is replaced.
+    extra_args : sequence of str
+        More emulator flags (``--corrupt-p 1e-3``, ``--seconds 30`` ...).
+    wait_s : float, keyword
+        Wait up to this long for the port to come up (0: return at once).
+    **popen_kwargs
+        Passed to :class:`subprocess.Popen` (e.g. ``stdout=subprocess.DEVNULL``).
+
+    Returns
+    -------
+    subprocess.Popen
+        The running emulator. Stop it with ``terminate()`` (SIGTERM: prints its summary, exits 0).
+
+    Raises
+    ------
+    ParamError
+        If a plant override is invalid (before anything is started).
+    RuntimeError
+        If the port does not come up within ``wait_s`` (the process is killed).
+    """
+    cmd = emulator_command(plant_overrides, link_path, extra_args)
+    proc = subprocess.Popen(cmd, **popen_kwargs)
+    if wait_s > 0:
+        try:
+            wait_for_port(link_path, wait_s, proc)
+        except RuntimeError:
+            proc.kill()
+            proc.wait(timeout=5.0)
+            raise
+    return proc

@@ -115,7 +115,7 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
                      controller: Mapping[str, np.ndarray], period_ns: int = 1_000_000) -> dict:
     """Split the command latency of the serial path (board tick due → CMD at the board) [µs].
 
-    ``board`` (the emulated board, :class:`rfpt_bridge.emulator.BoardEmulator`) has
+    ``board`` (the emulated board, :class:`rfpt_bridge.board.BoardEmulator`) has
     ``tick_t_us``, ``tick_due_ns``, ``tick_ran_ns``, ``tick_sent_ns`` (its bytes written) and
     ``rx_arrival_ns`` (bytes from the host fed to the firmware); ``bridge`` has ``tlm_stamp_ns``,
     ``tlm_t_us``, ``tlm_read_ns``, ``tlm_published_ns``, ``command_stamp_ns``,

@@ -437,8 +437,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
 
 def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace=False):
     """Emulated board (optional) and serial bridge processes in place of the simulator node."""
-    from rfpt_bridge.processes import start_bridge_process
-    from rfpt_bridge.emulator import start_emulator_process
+    from rfpt_bridge.processes import start_bridge_process, start_emulator_process
 
     emu = None
     if plant == 'emulator':

@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from rfpt_bridge import fw_core  # noqa: E402
-from rfpt_bridge.processes import start_bridge_process  # noqa: E402
-from rfpt_bridge.emulator import ByteFaulter, start_emulator_process  # noqa: E402
+from rfpt_bridge.faults import ByteFaulter  # noqa: E402
+from rfpt_bridge.processes import start_bridge_process, start_emulator_process  # noqa: E402
 from rfpt_common.contract import LOOP_SUB_QOS  # noqa: E402
 
 LOOP_QOS = LOOP_SUB_QOS.profile
@@ -615,7 +615,8 @@ def _drive_board(offsets_us, pwms):
     import tty
 
     from rfpt_bridge import protocol as P
-    from rfpt_bridge.emulator import BoardEmulator, FaultConfig
+    from rfpt_bridge.board import BoardEmulator
+    from rfpt_bridge.faults import FaultConfig
 
     emu = BoardEmulator({'spring_enabled': True}, faults=FaultConfig(seed=3), log=lambda _s: None)
     emu.port.open()
@@ -702,8 +703,8 @@ def test_emulated_board_reports_the_plants_edge_velocity():
 
 
 def test_process_helpers_validate_before_starting(tmp_path):
-    from rfpt_bridge.processes import bridge_command
-    from rfpt_bridge.emulator import emulator_command, main as emulator_main
+    from rfpt_bridge.emulator import main as emulator_main
+    from rfpt_bridge.processes import bridge_command, emulator_command
     from rfpt_common.paramspec import ParamError
 
     with pytest.raises(ParamError):
