@@ -81,7 +81,7 @@ from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 from rfpt_common.stats import LatencyHistogram
 
-from rfpt_bridge import protocol as P
+from rfpt_bridge import protocol
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 from rfpt_bridge.serial_link import SerialLink, tlm_joint_state
 
@@ -226,7 +226,7 @@ class BridgeNode(LifecycleNode):
             self._link_running = False
 
     # ------------------------------------------------------------------ reader-thread callbacks
-    def telemetry_callback(self, tlm: P.Telemetry, stamp_ns: int, arrival_ns: int) -> None:
+    def telemetry_callback(self, tlm: protocol.Telemetry, stamp_ns: int, arrival_ns: int) -> None:
         """Publish the joint state of one TLM frame and remember its stamp → seq."""
         ros_stamp_ns = self._ros_stamp_ns(stamp_ns)
         with self._stamps_lock:
@@ -234,7 +234,7 @@ class BridgeNode(LifecycleNode):
             stamps[ros_stamp_ns] = (tlm.seq, arrival_ns, tlm.session)
             while len(stamps) > self._stamp_map_size:
                 stamps.popitem(last=False)
-        self.faults_seen |= tlm.fault_bits & int(P.LATCHING_FAULTS)
+        self.faults_seen |= tlm.fault_bits & int(protocol.LATCHING_FAULTS)
         self.last_mcu_t_us = tlm.t_us
         if self.duration_ns and stamp_ns >= self.duration_ns:
             self.done.set()   # duration reached (MCU time): this and later frames are not published
@@ -303,7 +303,7 @@ class BridgeNode(LifecycleNode):
             return
         x = float(msg.effort[idx])
         try:
-            wire = P.pwm_to_wire(x, pwm_max=32767)
+            wire = protocol.pwm_to_wire(x, pwm_max=32767)
         except ValueError:
             c['nonfinite'] += 1
             self._warn_throttled('nonfinite', f'refused non-finite command {x!r}: not sent')
@@ -328,7 +328,7 @@ class BridgeNode(LifecycleNode):
             c['stale'] += 1
             return
         last = self._last_answered
-        if last is not None and last[0] == session and not P.seq_newer(seq, last[1]):
+        if last is not None and last[0] == session and not protocol.seq_newer(seq, last[1]):
             c['superseded'] += 1
             return
         if not link.link_up():
@@ -438,7 +438,8 @@ class BridgeNode(LifecycleNode):
         out = self.link.snapshot()
         out.update({f'cmd_{k}': v for k, v in self.cmd_counts.items()})
         out['failed'] = self.failed
-        out['latched_faults_seen'] = '|'.join(f.name for f in P.Fault if self.faults_seen & f) or 'none'
+        out['latched_faults_seen'] = '|'.join(
+            f.name for f in protocol.Fault if self.faults_seen & f) or 'none'
         out['mcu_t_us'] = self.last_mcu_t_us
         out['ros_time_base_ns'] = self.ros_time_base_ns if self.ros_time_base_ns is not None else -1
         out['cmd_latency_us'] = self.cmd_latency.summary_us()

@@ -13,7 +13,7 @@ from typing import Callable, Dict, List, Mapping, Optional
 
 import serial
 
-from rfpt_bridge import protocol as P
+from rfpt_bridge import protocol
 
 __all__ = ['tlm_joint_state', 'LinkDown', 'SerialLink']
 
@@ -21,7 +21,7 @@ _U32 = 1 << 32
 _U16 = 1 << 16
 
 
-def tlm_joint_state(tlm: P.Telemetry, q0_rad: float, rad_per_count: float) -> tuple:
+def tlm_joint_state(tlm: protocol.Telemetry, q0_rad: float, rad_per_count: float) -> tuple:
     r"""Position, velocity and effort of the joint state of one TLM frame.
 
     .. math:: q = q_0 + n\,\frac{2\pi}{\mathrm{cpr}},\qquad
@@ -79,7 +79,7 @@ class SerialLink:
     READ_TIMEOUT_S = 0.01
 
     def __init__(self, values: Mapping[str, object],
-                 on_telemetry: Callable[[P.Telemetry, int, int], None],
+                 on_telemetry: Callable[[protocol.Telemetry, int, int], None],
                  on_event: Optional[Callable[[str, str], None]] = None,
                  open_port: Optional[Callable[..., object]] = None,
                  on_session: Optional[Callable[[int], None]] = None) -> None:
@@ -96,14 +96,15 @@ class SerialLink:
         self._write_lock = threading.RLock()
         self._state_cv = threading.Condition()
         self._ser = None
-        self._host: Optional[P.HostSession] = None
+        self._host: Optional[protocol.HostSession] = None
         self._io_error: Optional[BaseException] = None
         self.session_ready = False
         self.session = 0
         self.session_tlms = 0
         self._resyncing = True
-        self.tracker = P.SequenceTracker()
-        self.decoder = P.FrameDecoder(P.Direction.TO_HOST, P.HOST_VERSIONS)  # v2 boards too (PROTOCOL §9)
+        self.tracker = protocol.SequenceTracker()
+        # v2 boards too (PROTOCOL §9)
+        self.decoder = protocol.FrameDecoder(protocol.Direction.TO_HOST, protocol.HOST_VERSIONS)
         self.counters: Dict[str, int] = {
             'connects': 0, 'reconnects': 0, 'open_failures': 0, 'serial_errors': 0,
             'handshake_failures': 0, 'telemetry_lost': 0, 'hellos_sent': 0, 'tlm_frames': 0,
@@ -119,7 +120,7 @@ class SerialLink:
         self._mcu_base: Optional[Dict[str, int]] = None
         self.mcu_since_connect: Dict[str, int] = {'crc_errors': 0, 'frame_errors': 0,
                                                   'seq_rejects': 0}
-        self.hello_ack: Optional[P.HelloAck] = None
+        self.hello_ack: Optional[protocol.HelloAck] = None
         self.last_tlm_ns = 0
         self.stale = True
         self.connected_since_ns = 0
@@ -292,7 +293,8 @@ class SerialLink:
         str
             ``''`` on success, else the reason.
         """
-        reason = self._send_control(P.HostSession.arm, (P.McuState.ARMED,), timeout_s, 'arms_sent')
+        reason = self._send_control(protocol.HostSession.arm, (protocol.McuState.ARMED,), timeout_s,
+                                    'arms_sent')
         if reason == 'timeout':
             return (f'board not ARMED after {timeout_s * 1e3:.0f} ms (state '
                     f'{self.state_name()}, faults {self.fault_names()})')
@@ -306,7 +308,8 @@ class SerialLink:
         str
             ``''`` on success, else the reason. A board in FAULT stays in FAULT (PWM 0): success.
         """
-        reason = self._send_control(P.HostSession.disarm, (P.McuState.DISARMED, P.McuState.FAULT),
+        reason = self._send_control(protocol.HostSession.disarm,
+                                    (protocol.McuState.DISARMED, protocol.McuState.FAULT),
                                     timeout_s, 'disarms_sent')
         if reason == 'timeout':
             return f'board still {self.state_name()} after {timeout_s * 1e3:.0f} ms'
@@ -442,7 +445,7 @@ class SerialLink:
             stale_ns = int(self.v['telemetry_stale_s'] * 1e9)
             lost_ns = int(self.v['telemetry_lost_s'] * 1e9)
 
-    def _feed(self, data: bytes) -> List[P.Frame]:
+    def _feed(self, data: bytes) -> List[protocol.Frame]:
         """Decode received bytes; right after opening, skip to the first 0x00 first.
 
         The bytes before the first delimiter after an open are the tail of a frame that was in
@@ -468,10 +471,10 @@ class SerialLink:
         session = prev
         while session == prev:
             session = self._rng.randrange(1, _U16)
-        host = P.HostSession(session, self._rng.randrange(_U16))
+        host = protocol.HostSession(session, self._rng.randrange(_U16))
         timeout_s = self.v['hello_timeout_s']
         for attempt in range(self.v['hello_retries']):
-            host.version = P.HOST_VERSIONS[attempt % len(P.HOST_VERSIONS)]
+            host.version = protocol.HOST_VERSIONS[attempt % len(protocol.HOST_VERSIONS)]
             nonce = self._rng.randrange(_U32)
             with self._write_lock:
                 ok = self._write(host.hello(nonce))
@@ -489,7 +492,7 @@ class SerialLink:
                     continue
                 frames = self._feed(data)
                 for i, frame in enumerate(frames):
-                    if (isinstance(frame, P.HelloAck) and frame.session == session
+                    if (isinstance(frame, protocol.HelloAck) and frame.session == session
                             and frame.nonce == nonce):
                         self._start_session(host, frame)
                         now = time.monotonic_ns()
@@ -501,7 +504,7 @@ class SerialLink:
         self.counters['handshake_failures'] += 1
         raise LinkDown(f"no HELLO_ACK from {self.v['port']} after {self.v['hello_retries']} HELLOs")
 
-    def _start_session(self, host: P.HostSession, ack: P.HelloAck) -> None:
+    def _start_session(self, host: protocol.HostSession, ack: protocol.HelloAck) -> None:
         self._host = host
         self.session = host.session
         self.hello_ack = ack
@@ -510,7 +513,7 @@ class SerialLink:
         self._new_session_tlm = True
         self.session_tlms = 0
         self.session_ready = True
-        old = ('' if host.version == P.PROTOCOL_VERSION else
+        old = ('' if host.version == protocol.PROTOCOL_VERSION else
                ' (no encoder-edge velocity in this version: joint_states carry none)')
         self.on_event(f'session 0x{host.session:04x} with {self.v["port"]}: protocol v{host.version}'
                       f'{old}, firmware {ack.fw_version >> 8}.{ack.fw_version & 0xFF}, '
@@ -544,9 +547,9 @@ class SerialLink:
         self._prev_arrival_ns = arrival_ns
         return stamp
 
-    def _handle(self, frame: P.Frame, now_ns: int) -> None:
-        if not isinstance(frame, P.Telemetry):
-            if isinstance(frame, P.HelloAck) and self.session_ready and frame.session == self.session:
+    def _handle(self, frame: protocol.Frame, now_ns: int) -> None:
+        if not isinstance(frame, protocol.Telemetry):
+            if isinstance(frame, protocol.HelloAck) and self.session_ready and frame.session == self.session:
                 self.tracker.accept(frame)  # a repeated ACK still consumes its seq
             return
         if not self.session_ready:
@@ -577,7 +580,7 @@ class SerialLink:
                    frame_errors=frame.frame_errors, seq_rejects=frame.seq_rejects,
                    rx_ok=frame.rx_ok, pwm_applied=frame.pwm_applied,
                    last_cmd_seq=frame.last_cmd_seq, t_us=frame.t_us)
-        if frame.flags & P.TlmFlag.CMD_VALID:
+        if frame.flags & protocol.TlmFlag.CMD_VALID:
             lag = (frame.seq - frame.applied_answers_seq) % _U16
             self.lag_hist[lag if lag < 16 else 16] = self.lag_hist.get(lag if lag < 16 else 16, 0) + 1
             if lag > 1:  # it acted only after the next tick (PROTOCOL §6)
@@ -586,7 +589,7 @@ class SerialLink:
             self.last_tlm_ns = now_ns
             self._state_cv.notify_all()
         if frame.state != old_state or frame.fault_bits != old_faults:
-            level = 'error' if frame.state == P.McuState.FAULT else 'info'
+            level = 'error' if frame.state == protocol.McuState.FAULT else 'info'
             self.on_event(f'MCU {self.state_name()} (faults: {self.fault_names()})', level)
 
     # ------------------------------------------------------------------ report
@@ -594,15 +597,15 @@ class SerialLink:
         """MCU state as text (``'UNKNOWN'`` before the first telemetry)."""
         s = self.mcu['state']
         try:
-            return P.McuState(s).name
+            return protocol.McuState(s).name
         except ValueError:
             return 'UNKNOWN' if s < 0 else f'INVALID({s})'
 
     def fault_names(self) -> str:
         """Fault bits as ``'WATCHDOG|HOST_LINK_LOST'`` (``'none'`` when clear)."""
         bits = self.mcu['fault_bits']
-        names = [f.name for f in P.Fault if bits & f]
-        unknown = bits & ~int(sum(P.Fault))
+        names = [f.name for f in protocol.Fault if bits & f]
+        unknown = bits & ~int(sum(protocol.Fault))
         if unknown:
             names.append(f'0x{unknown:04x}')
         return '|'.join(names) if names else 'none'

@@ -614,7 +614,7 @@ def _drive_board(offsets_us, pwms):
     """
     import tty
 
-    from rfpt_bridge import protocol as P
+    from rfpt_bridge import protocol
     from rfpt_bridge.board import BoardEmulator
     from rfpt_bridge.faults import FaultConfig
 
@@ -622,7 +622,7 @@ def _drive_board(offsets_us, pwms):
     emu.port.open()
     host = os.open(emu.port.slave_name, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     tty.setraw(host)
-    hs, dec = P.HostSession(0x4242), P.FrameDecoder(P.Direction.TO_HOST)
+    hs, dec = protocol.HostSession(0x4242), protocol.FrameDecoder(protocol.Direction.TO_HOST)
     k = 0
 
     def send_at(wire, offset_us):
@@ -634,7 +634,7 @@ def _drive_board(offsets_us, pwms):
         emu.tick_io(k * 1000, 0, 0.0)
         k += 1
         try:
-            return [f for f in dec.feed(os.read(host, 4096)) if isinstance(f, P.Telemetry)]
+            return [f for f in dec.feed(os.read(host, 4096)) if isinstance(f, protocol.Telemetry)]
         except BlockingIOError:
             return []
 
@@ -684,7 +684,7 @@ def test_emulated_board_applies_commands_on_arrival_deterministically():
 def test_emulated_board_reports_the_plants_edge_velocity():
     """The firmware core's TLM edge velocity (PROTOCOL §6.1), fed the plant's edges through the
     HAL, equals GearMotorPlant.edge_velocity_rad_s within the fixed-point resolution."""
-    from rfpt_bridge import protocol as P
+    from rfpt_bridge import protocol
 
     n = 120
     offsets = [300 + (37 * i) % 500 for i in range(n)]
@@ -694,7 +694,7 @@ def test_emulated_board_reports_the_plants_edge_velocity():
     rad_per_count = 2.0 * math.pi / 8384
     moving = 0
     for tlm, v in zip(tlms, velocities):
-        assert tlm.flags & P.TlmFlag.EDGE_VELOCITY
+        assert tlm.flags & protocol.TlmFlag.EDGE_VELOCITY
         # fixed point: 1 mcps = 1e-3 counts/s, rounded half away from zero
         assert tlm.edge_velocity_counts_s * rad_per_count == pytest.approx(
             v, abs=0.5e-3 * rad_per_count + 1e-9 * abs(v)), tlm
@@ -723,15 +723,15 @@ def test_process_helpers_validate_before_starting(tmp_path):
 def test_tlm_joint_state_velocity_only_with_edge_timing():
     """velocity = [counts/s × 2π/cpr] with the EDGE_VELOCITY flag; none without (a board that
     cannot time edges: the controller falls back and says so)."""
-    from rfpt_bridge import protocol as P
+    from rfpt_bridge import protocol
     from rfpt_bridge.serial_link import tlm_joint_state
 
     rad = 2.0 * math.pi / 8384
-    with_edges = P.Telemetry(1, 2, encoder_counts=10, pwm_applied=-7,
-                             flags=int(P.TlmFlag.EDGE_VELOCITY), edge_velocity_mcps=-1_334_400)
+    with_edges = protocol.Telemetry(1, 2, encoder_counts=10, pwm_applied=-7,
+                             flags=int(protocol.TlmFlag.EDGE_VELOCITY), edge_velocity_mcps=-1_334_400)
     assert tlm_joint_state(with_edges, 1.0, rad) == ((1.0 + 10 * rad,), (-1334.4 * rad,), (-7.0,))
-    without = P.Telemetry(1, 3, encoder_counts=10, pwm_applied=-7,
-                          flags=int(P.TlmFlag.CMD_VALID), edge_velocity_mcps=123)
+    without = protocol.Telemetry(1, 3, encoder_counts=10, pwm_applied=-7,
+                          flags=int(protocol.TlmFlag.CMD_VALID), edge_velocity_mcps=123)
     assert tlm_joint_state(without, 1.0, rad) == ((1.0 + 10 * rad,), (), (-7.0,))
 
 
@@ -741,11 +741,11 @@ def _v2_tlm_wire(session, seq, t_us, counts):
     import struct
     import zlib
 
-    from rfpt_bridge import protocol as P
+    from rfpt_bridge import protocol
 
     payload = struct.pack('<IihHHBBHHHHH', t_us, counts, 0, 0, 0, 0, 4, 0, 0, 0, 0, 0)
     body = struct.pack('<BBHH', 2, 0x81, session, seq) + payload
-    return P.cobs_encode(body + struct.pack('<I', zlib.crc32(body))) + b'\x00'
+    return protocol.cobs_encode(body + struct.pack('<I', zlib.crc32(body))) + b'\x00'
 
 
 def test_link_talks_to_a_version_2_board_without_velocity():
@@ -756,7 +756,7 @@ def test_link_talks_to_a_version_2_board_without_velocity():
     import threading
     import tty
 
-    from rfpt_bridge import protocol as P
+    from rfpt_bridge import protocol
     from rfpt_bridge.serial_link import SerialLink, tlm_joint_state
     from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 
@@ -766,16 +766,16 @@ def test_link_talks_to_a_version_2_board_without_velocity():
     seen = {'hello_versions': []}
 
     def board():  # a version-2 board: drops version-3 frames (version error), answers v2
-        dec = P.FrameDecoder(P.Direction.TO_MCU, versions=(2,))
+        dec = protocol.FrameDecoder(protocol.Direction.TO_MCU, versions=(2,))
         session, seq, t_us = 0, 0, 0
         while not stop.is_set():
             r, _, _ = select.select([master], [], [], 0.001)
             if r:
                 for f in dec.feed(os.read(master, 4096)):
-                    if isinstance(f, P.Hello):
+                    if isinstance(f, protocol.Hello):
                         session = f.session
-                        ack = P.HelloAck(session, seq, f.nonce, 0x0200, 100, 1000, 255)
-                        os.write(master, P.encode_frame(ack, 2))
+                        ack = protocol.HelloAck(session, seq, f.nonce, 0x0200, 100, 1000, 255)
+                        os.write(master, protocol.encode_frame(ack, 2))
                         seq += 1
             seen['version_errors'] = dec.version_errors
             if session:

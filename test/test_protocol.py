@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rfpt_bridge import protocol as P
+from rfpt_bridge import protocol
 from rfpt_bridge import protocol_bench
 
 pytestmark = pytest.mark.unit
@@ -226,11 +226,12 @@ def _load_vectors() -> dict:
 
 VEC = _load_vectors() if VECTORS_PATH.exists() else build_vectors()
 FRAME_VECTORS = VEC['frames']
-DIRS = {'to_mcu': P.Direction.TO_MCU, 'to_host': P.Direction.TO_HOST, 'any': P.Direction.ANY}
+DIRS = {'to_mcu': protocol.Direction.TO_MCU, 'to_host': protocol.Direction.TO_HOST,
+        'any': protocol.Direction.ANY}
 
 
-def frame_from_vector(v: dict) -> P.Frame:
-    cls = P.FRAME_CLASSES[v['type_id']]
+def frame_from_vector(v: dict) -> protocol.Frame:
+    cls = protocol.FRAME_CLASSES[v['type_id']]
     f = dict(v['fields'])
     if 'data' in f:
         f['data'] = bytes.fromhex(f['data'])
@@ -238,7 +239,7 @@ def frame_from_vector(v: dict) -> P.Frame:
 
 
 def _valid_wire() -> bytes:
-    return P.encode_frame(P.Cmd(0x4321, 7, 123, 6))
+    return protocol.encode_frame(protocol.Cmd(0x4321, 7, 123, 6))
 
 
 # ================================================================================================
@@ -251,16 +252,16 @@ def test_vector_file_matches_reference_encoder():
 
 def test_crc_check_value():
     c = VEC['crc32_check']
-    assert P.crc32(c['ascii'].encode()) == c['crc32'] == 0xCBF43926
-    assert P.crc32(b'6789', P.crc32(b'12345')) == 0xCBF43926  # continuation
+    assert protocol.crc32(c['ascii'].encode()) == c['crc32'] == 0xCBF43926
+    assert protocol.crc32(b'6789', protocol.crc32(b'12345')) == 0xCBF43926  # continuation
 
 
 @pytest.mark.parametrize('v', VEC['cobs'], ids=lambda v: v['name'])
 def test_cobs_examples(v):
     dec, enc = bytes.fromhex(v['decoded_hex']), bytes.fromhex(v['encoded_hex'])
-    assert P.cobs_encode(dec) == enc
+    assert protocol.cobs_encode(dec) == enc
     assert ref_cobs(dec) == enc
-    assert P.cobs_decode(enc) == dec
+    assert protocol.cobs_decode(enc) == dec
 
 
 def test_cobs_round_trip_random():
@@ -268,43 +269,43 @@ def test_cobs_round_trip_random():
     for _ in range(3000):
         n = rng.randrange(0, 800)
         data = bytes(rng.choice((0, 0, 1, 0xFF, rng.randrange(256))) for _ in range(n))
-        enc = P.cobs_encode(data)
+        enc = protocol.cobs_encode(data)
         assert b'\x00' not in enc and enc == ref_cobs(data)
-        assert P.cobs_decode(enc) == data
+        assert protocol.cobs_decode(enc) == data
         assert len(enc) <= n + n // 254 + 1
 
 
 @pytest.mark.parametrize('bad', [b'\x00', b'\x05\x01\x02', b'\x03\x01\x00', b'\x02'])
 def test_cobs_decode_rejects(bad):
-    with pytest.raises(P.CobsError):
-        P.cobs_decode(bad)
+    with pytest.raises(protocol.CobsError):
+        protocol.cobs_decode(bad)
 
 
 @pytest.mark.parametrize('v', FRAME_VECTORS, ids=lambda v: v['name'])
 def test_vector_encode(v):
     frame = frame_from_vector(v)
-    assert P.encode_raw(frame).hex() == v['raw_hex']
-    assert P.encode_frame(frame).hex() == v['wire_hex']
-    assert len(bytes.fromhex(v['wire_hex'])) <= P.MAX_WIRE_SIZE
+    assert protocol.encode_raw(frame).hex() == v['raw_hex']
+    assert protocol.encode_frame(frame).hex() == v['wire_hex']
+    assert len(bytes.fromhex(v['wire_hex'])) <= protocol.MAX_WIRE_SIZE
 
 
 @pytest.mark.parametrize('v', FRAME_VECTORS, ids=lambda v: v['name'])
 def test_vector_decode(v):
     wire = bytes.fromhex(v['wire_hex'])
-    frame = P.decode_encoded(wire[:-1], DIRS[v['direction']])
+    frame = protocol.decode_encoded(wire[:-1], DIRS[v['direction']])
     assert frame == frame_from_vector(v)
     assert frame.fields_dict() == v['fields']
-    assert P.decode_raw(bytes.fromhex(v['raw_hex'])) == frame
-    dec = P.FrameDecoder(DIRS[v['direction']])
+    assert protocol.decode_raw(bytes.fromhex(v['raw_hex'])) == frame
+    dec = protocol.FrameDecoder(DIRS[v['direction']])
     assert dec.feed(wire) == [frame]
-    wrong = P.Direction.TO_HOST if v['direction'] == 'to_mcu' else P.Direction.TO_MCU
-    assert P.FrameDecoder(wrong).feed(wire) == []
+    wrong = protocol.Direction.TO_HOST if v['direction'] == 'to_mcu' else protocol.Direction.TO_MCU
+    assert protocol.FrameDecoder(wrong).feed(wire) == []
 
 
 def test_vectors_cover_edges():
     names = {v['name'] for v in FRAME_VECTORS}
     raws = [bytes.fromhex(v['raw_hex']) for v in FRAME_VECTORS]
-    assert max(len(r) for r in raws) == P.MAX_FRAME_SIZE  # max payload
+    assert max(len(r) for r in raws) == protocol.MAX_FRAME_SIZE  # max payload
     assert sum(r.count(0) for r in raws) > 100  # COBS runs exercised
     assert {'cmd_pwm_plus_255', 'cmd_pwm_minus_255', 'cmd_pwm_i16_min', 'cmd_seq_65535'} <= names
     assert {v['type'] for v in FRAME_VECTORS} == set(REF_LAYOUT)
@@ -313,17 +314,18 @@ def test_vectors_cover_edges():
 @pytest.mark.parametrize('v', VEC['invalid'], ids=lambda v: v['name'])
 def test_invalid_vectors_rejected(v):
     wire = bytes.fromhex(v['wire_hex'])
-    with pytest.raises(P.FrameError) as exc:
-        P.decode_encoded(wire[:-1], DIRS[v['direction']])
+    with pytest.raises(protocol.FrameError) as exc:
+        protocol.decode_encoded(wire[:-1], DIRS[v['direction']])
     assert exc.value.kind == v['error']
-    dec = P.FrameDecoder(DIRS[v['direction']])
-    follow = P.Telemetry(1, 2, t_us=3) if v['direction'] == 'to_host' else P.Cmd(0x4321, 7, 123, 6)
-    assert dec.feed(wire + P.encode_frame(follow)) == [follow]
+    dec = protocol.FrameDecoder(DIRS[v['direction']])
+    follow = (protocol.Telemetry(1, 2, t_us=3) if v['direction'] == 'to_host'
+              else protocol.Cmd(0x4321, 7, 123, 6))
+    assert dec.feed(wire + protocol.encode_frame(follow)) == [follow]
     assert getattr(dec, f"{v['error']}_errors") == 1
     assert dec.crc_errors + dec.frame_errors == 1
 
 
-def _random_frame(rng: random.Random) -> P.Frame:
+def _random_frame(rng: random.Random) -> protocol.Frame:
     return protocol_bench._random_frame(rng)
 
 
@@ -333,12 +335,12 @@ def test_round_trip_random_frames():
     frames = []
     for _ in range(3000):
         f = _random_frame(rng)
-        wire = P.encode_frame(f)
-        assert wire.count(0) == 1 and wire[-1] == 0 and len(wire) <= P.MAX_WIRE_SIZE
-        assert P.decode_encoded(wire[:-1]) == f
+        wire = protocol.encode_frame(f)
+        assert wire.count(0) == 1 and wire[-1] == 0 and len(wire) <= protocol.MAX_WIRE_SIZE
+        assert protocol.decode_encoded(wire[:-1]) == f
         frames.append(f)
         stream += wire
-    dec = P.FrameDecoder()
+    dec = protocol.FrameDecoder()
     out = []
     pos = 0
     while pos < len(stream):  # random chunking
@@ -356,11 +358,11 @@ def test_round_trip_random_frames():
 def test_every_single_bit_flip_rejected(v):
     wire = bytes.fromhex(v['wire_hex'])
     valid = _valid_wire()
-    expected_valid = P.decode_encoded(valid[:-1])
+    expected_valid = protocol.decode_encoded(valid[:-1])
     for i in range(len(wire) * 8):
         bad = bytearray(wire)
         bad[i // 8] ^= 1 << (i % 8)
-        dec = P.FrameDecoder()
+        dec = protocol.FrameDecoder()
         # the flipped frame, a delimiter (in case the flip hit the original one), a valid frame
         out = dec.feed(bytes(bad) + b'\x00' + valid)
         assert out == [expected_valid], f'bit {i}'
@@ -371,14 +373,14 @@ def test_every_single_bit_flip_rejected(v):
 def test_truncation_at_every_offset_then_valid(v):
     enc = bytes.fromhex(v['wire_hex'])[:-1]
     valid = _valid_wire()
-    expected_valid = P.decode_encoded(valid[:-1])
+    expected_valid = protocol.decode_encoded(valid[:-1])
     for cut in range(len(enc)):
         # truncated frame whose tail (and delimiter) were lost, then two valid frames: the first
         # merges with the fragment and is lost, the second must come through
-        dec = P.FrameDecoder()
+        dec = protocol.FrameDecoder()
         assert dec.feed(enc[:cut] + valid + valid) == [expected_valid] * (1 if cut else 2)
         # truncated frame still followed by its delimiter
-        dec = P.FrameDecoder()
+        dec = protocol.FrameDecoder()
         assert dec.feed(enc[:cut] + b'\x00' + valid) == [expected_valid]
         assert dec.crc_errors + dec.frame_errors == (1 if cut else 0)
 
@@ -386,7 +388,7 @@ def test_truncation_at_every_offset_then_valid(v):
 def test_64k_random_then_valid_frame():
     rng = random.Random(2024)
     garbage = rng.randbytes(65536)
-    dec = P.FrameDecoder()
+    dec = protocol.FrameDecoder()
     out = []
     pos = 0
     while pos < len(garbage):
@@ -398,31 +400,31 @@ def test_64k_random_then_valid_frame():
     valid = _valid_wire()
     # the garbage tail merges with the first frame; a sender's leading 0x00 (PROTOCOL §1) or the
     # next frame recovers
-    assert dec.feed(valid + valid) == [P.decode_encoded(valid[:-1])]
-    assert dec.feed(b'\x00' + valid) == [P.decode_encoded(valid[:-1])]
+    assert dec.feed(valid + valid) == [protocol.decode_encoded(valid[:-1])]
+    assert dec.feed(b'\x00' + valid) == [protocol.decode_encoded(valid[:-1])]
 
 
 def test_oversize_is_discarded_until_delimiter():
-    dec = P.FrameDecoder()
+    dec = protocol.FrameDecoder()
     valid = _valid_wire()
     assert dec.feed(b'\x01' * 1000) == []
-    assert dec.feed(b'\x02' * 1000 + b'\x00' + valid) == [P.decode_encoded(valid[:-1])]
+    assert dec.feed(b'\x02' * 1000 + b'\x00' + valid) == [protocol.decode_encoded(valid[:-1])]
     assert dec.oversize_errors == 1
     assert dec.feed(b'\x03' * 66 + b'\x00' + b'\x04' * 65 + b'\x00') == []
     assert dec.oversize_errors == 2 and dec.cobs_errors == 1  # 65 B is not oversize
 
 
 def test_empty_frames_are_filler():
-    dec = P.FrameDecoder()
+    dec = protocol.FrameDecoder()
     assert dec.feed(b'\x00\x00\x00' + _valid_wire() + b'\x00\x00') == [
-        P.decode_encoded(_valid_wire()[:-1])]
+        protocol.decode_encoded(_valid_wire()[:-1])]
     assert dec.crc_errors + dec.frame_errors == 0
 
 
 # ================================================================================================
 # Hypothesis fuzz of the decoder
 # ================================================================================================
-_frame_wires = [P.encode_frame(frame_from_vector(v)) for v in FRAME_VECTORS]
+_frame_wires = [protocol.encode_frame(frame_from_vector(v)) for v in FRAME_VECTORS]
 
 
 @st.composite
@@ -441,7 +443,7 @@ def _streams(draw):
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(stream=_streams(), cuts=st.lists(st.integers(0, 4000), max_size=10))
 def test_decoder_fuzz_never_raises_and_only_valid_frames(stream, cuts):
-    dec = P.FrameDecoder()
+    dec = protocol.FrameDecoder()
     out = []
     prev = 0
     for c in sorted(set(cuts)) + [len(stream)]:
@@ -451,20 +453,20 @@ def test_decoder_fuzz_never_raises_and_only_valid_frames(stream, cuts):
     # only genuine frames come out: each re-encodes to bytes present, delimited, in the input
     delimited = b'\x00' + stream
     for f in out:
-        assert b'\x00' + P.encode_frame(f) in delimited or stream.startswith(P.encode_frame(f))
+        assert b'\x00' + protocol.encode_frame(f) in delimited or stream.startswith(protocol.encode_frame(f))
     # chunking does not change the result
-    assert P.FrameDecoder().feed(stream) == out
+    assert protocol.FrameDecoder().feed(stream) == out
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=2000))
 def test_decoder_fuzz_raw_bytes(data):
-    dec = P.FrameDecoder(P.Direction.TO_MCU)
+    dec = protocol.FrameDecoder(protocol.Direction.TO_MCU)
     out = dec.feed(data)
     for f in out:
-        assert P.encode_frame(f)[:-1] in data
-    valid = P.encode_frame(P.Arm(1, 2))
-    assert dec.feed(b'\x00' + valid) == [P.Arm(1, 2)]
+        assert protocol.encode_frame(f)[:-1] in data
+    valid = protocol.encode_frame(protocol.Arm(1, 2))
+    assert dec.feed(b'\x00' + valid) == [protocol.Arm(1, 2)]
 
 
 # ================================================================================================
@@ -474,8 +476,8 @@ def test_decoder_fuzz_raw_bytes(data):
                                  -32769, 1e9, True, False, None, '12', b'1', 1 + 2j, [1]])
 def test_cmd_refuses_bad_pwm(bad):
     with pytest.raises(ValueError):
-        P.Cmd(1, 0, bad, 0)
-    hs = P.HostSession(5)
+        protocol.Cmd(1, 0, bad, 0)
+    hs = protocol.HostSession(5)
     with pytest.raises(ValueError):
         hs.cmd(bad, 0)
     assert hs.next_seq == 0  # nothing consumed, nothing encoded
@@ -483,32 +485,32 @@ def test_cmd_refuses_bad_pwm(bad):
 
 def test_cmd_accepts_integral_values():
     np = pytest.importorskip('numpy')
-    assert P.Cmd(1, 0, 12.0, 0).pwm == 12
-    assert P.Cmd(1, 0, np.int16(-7), 0).pwm == -7
-    assert P.Cmd(1, 0, np.float32(3.0), 0).pwm == 3
-    assert P.Cmd(1, 0, -32768, 0).pwm == -32768
+    assert protocol.Cmd(1, 0, 12.0, 0).pwm == 12
+    assert protocol.Cmd(1, 0, np.int16(-7), 0).pwm == -7
+    assert protocol.Cmd(1, 0, np.float32(3.0), 0).pwm == 3
+    assert protocol.Cmd(1, 0, -32768, 0).pwm == -32768
     with pytest.raises(ValueError):
-        P.Cmd(1, 0, np.float64('nan'), 0)
+        protocol.Cmd(1, 0, np.float64('nan'), 0)
 
 
 @pytest.mark.parametrize('value,expected', [(0.0, 0), (0.49, 0), (0.5, 1), (-0.5, -1), (254.6, 255),
                                             (300.0, 255), (-1e300, -255), (-254.4, -254)])
 def test_pwm_to_wire(value, expected):
-    assert P.pwm_to_wire(value) == expected
+    assert protocol.pwm_to_wire(value) == expected
 
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, None, 'x', True])
 def test_pwm_to_wire_refuses_non_finite(bad):
     with pytest.raises(ValueError):
-        P.pwm_to_wire(bad)
+        protocol.pwm_to_wire(bad)
 
 
 @pytest.mark.parametrize('make', [
-    lambda: P.Arm(65536, 0), lambda: P.Arm(-1, 0), lambda: P.Arm(0, 65536),
-    lambda: P.Arm(1.0, 0), lambda: P.Hello(1, 0, 1 << 32), lambda: P.Cmd(1, 0, 0, 65536),
-    lambda: P.Ping(1, 0, bytes(55)), lambda: P.Ping(1, 0, 'text'),
-    lambda: P.Telemetry(1, 0, t_us=-1), lambda: P.Telemetry(1, 0, encoder_counts=1 << 31),
-    lambda: P.Telemetry(1, 0, state=256), lambda: P.HostSession(0),
+    lambda: protocol.Arm(65536, 0), lambda: protocol.Arm(-1, 0), lambda: protocol.Arm(0, 65536),
+    lambda: protocol.Arm(1.0, 0), lambda: protocol.Hello(1, 0, 1 << 32), lambda: protocol.Cmd(1, 0, 0, 65536),
+    lambda: protocol.Ping(1, 0, bytes(55)), lambda: protocol.Ping(1, 0, 'text'),
+    lambda: protocol.Telemetry(1, 0, t_us=-1), lambda: protocol.Telemetry(1, 0, encoder_counts=1 << 31),
+    lambda: protocol.Telemetry(1, 0, state=256), lambda: protocol.HostSession(0),
 ])
 def test_field_ranges_validated(make):
     with pytest.raises(ValueError):
@@ -517,7 +519,7 @@ def test_field_ranges_validated(make):
 
 def test_encode_frame_rejects_non_frames():
     with pytest.raises(ValueError):
-        P.encode_frame(b'\x01\x02')  # type: ignore[arg-type]
+        protocol.encode_frame(b'\x01\x02')  # type: ignore[arg-type]
 
 
 # ================================================================================================
@@ -529,37 +531,38 @@ def test_version_2_board_frames_decode_on_request_only():
     body = struct.pack('<BBHH', 2, 0x81, 0x1234, 7) + struct.pack(
         v2_layout, 1000, -5, 3, 0, 0, 1, 0x05, 0, 0, 0, 0, 9)
     wire = ref_cobs(body + struct.pack('<I', zlib.crc32(body))) + b'\x00'
-    strict = P.FrameDecoder(P.Direction.TO_HOST)
+    strict = protocol.FrameDecoder(protocol.Direction.TO_HOST)
     assert strict.feed(wire) == [] and strict.version_errors == 1
-    (t,) = P.FrameDecoder(P.Direction.TO_HOST, P.HOST_VERSIONS).feed(wire)
+    (t,) = protocol.FrameDecoder(protocol.Direction.TO_HOST, protocol.HOST_VERSIONS).feed(wire)
     assert (t.t_us, t.encoder_counts, t.rx_ok) == (1000, -5, 9)
     # bit 2 is reserved in version 2: CMD_VALID kept, no velocity
-    assert t.flags == P.TlmFlag.CMD_VALID and t.edge_velocity_counts_s is None
-    v3 = P.Telemetry(0x1234, 8, flags=int(P.TlmFlag.EDGE_VELOCITY), edge_velocity_mcps=-1500)
-    (t3,) = P.FrameDecoder(P.Direction.TO_HOST, P.HOST_VERSIONS).feed(P.encode_frame(v3))
+    assert t.flags == protocol.TlmFlag.CMD_VALID and t.edge_velocity_counts_s is None
+    v3 = protocol.Telemetry(0x1234, 8, flags=int(protocol.TlmFlag.EDGE_VELOCITY), edge_velocity_mcps=-1500)
+    dec = protocol.FrameDecoder(protocol.Direction.TO_HOST, protocol.HOST_VERSIONS)
+    (t3,) = dec.feed(protocol.encode_frame(v3))
     assert t3.edge_velocity_counts_s == -1.5
     # host frames are unchanged in version 2 but for the ver byte
-    hs2, hs3 = P.HostSession(0x1234, 5, version=2), P.HostSession(0x1234, 5)
+    hs2, hs3 = protocol.HostSession(0x1234, 5, version=2), protocol.HostSession(0x1234, 5)
     for a, b in ((hs2.hello(1), hs3.hello(1)), (hs2.cmd(-9, 4), hs3.cmd(-9, 4))):
-        ra, rb = P.cobs_decode(a.strip(b'\x00')), P.cobs_decode(b.strip(b'\x00'))
+        ra, rb = protocol.cobs_decode(a.strip(b'\x00')), protocol.cobs_decode(b.strip(b'\x00'))
         assert (ra[0], rb[0]) == (2, 3) and ra[1:-4] == rb[1:-4]
     with pytest.raises(ValueError):
-        P.encode_frame(v3, 2)       # a version-2 TLM has another layout
+        protocol.encode_frame(v3, 2)       # a version-2 TLM has another layout
     with pytest.raises(ValueError):
-        P.HostSession(1, version=1)
+        protocol.HostSession(1, version=1)
     with pytest.raises(ValueError):
-        P.FrameDecoder(P.Direction.TO_HOST, (4,))
+        protocol.FrameDecoder(protocol.Direction.TO_HOST, (4,))
 
 
 def test_seq_arithmetic():
-    assert P.seq_newer(0, 65535) and P.seq_delta(0, 65535) == 1
-    assert P.seq_newer(32767, 0) and not P.seq_newer(32768, 0)
-    assert not P.seq_newer(5, 5) and not P.seq_newer(4, 5)
+    assert protocol.seq_newer(0, 65535) and protocol.seq_delta(0, 65535) == 1
+    assert protocol.seq_newer(32767, 0) and not protocol.seq_newer(32768, 0)
+    assert not protocol.seq_newer(5, 5) and not protocol.seq_newer(4, 5)
 
 
 def test_tracker_duplicates_reordering_gaps_and_wrap():
-    t = P.SequenceTracker(session=9)
-    V = P.SeqVerdict
+    t = protocol.SequenceTracker(session=9)
+    V = protocol.SeqVerdict
     assert t.check(9, 65533) is V.ACCEPTED  # first frame sets the baseline
     assert t.check(9, 65533) is V.DUPLICATE
     assert t.check(9, 65535) is V.ACCEPTED  # gap of one
@@ -574,22 +577,23 @@ def test_tracker_duplicates_reordering_gaps_and_wrap():
 
 
 def test_tracker_no_session_and_reset():
-    t = P.SequenceTracker()
-    assert t.check(1, 1) is P.SeqVerdict.NO_SESSION
+    t = protocol.SequenceTracker()
+    assert t.check(1, 1) is protocol.SeqVerdict.NO_SESSION
     t.reset(session=1, last_seq=10)
-    assert not t.accept(P.Arm(1, 10))
-    assert t.accept(P.Arm(1, 11))
+    assert not t.accept(protocol.Arm(1, 10))
+    assert t.accept(protocol.Arm(1, 11))
     t.reset(session=2)
-    assert not t.accept(P.Arm(1, 12))  # frames of the old session are refused
-    assert t.accept(P.Arm(2, 0))
+    assert not t.accept(protocol.Arm(1, 12))  # frames of the old session are refused
+    assert t.accept(protocol.Arm(2, 0))
 
 
 def test_host_session_numbers_and_wraps():
-    hs = P.HostSession(0x77, first_seq=65534)
-    frames = P.FrameDecoder().feed(hs.hello(1) + hs.arm() + hs.cmd(5, 0) + hs.disarm()
+    hs = protocol.HostSession(0x77, first_seq=65534)
+    frames = protocol.FrameDecoder().feed(hs.hello(1) + hs.arm() + hs.cmd(5, 0) + hs.disarm()
                                    + hs.ping(b'\x00\x01'))
     assert [f.seq for f in frames] == [65534, 65535, 0, 1, 2]
-    assert [type(f) for f in frames] == [P.Hello, P.Arm, P.Cmd, P.Disarm, P.Ping]
+    assert [type(f) for f in frames] == [protocol.Hello, protocol.Arm, protocol.Cmd, protocol.Disarm,
+                                         protocol.Ping]
     assert all(f.session == 0x77 for f in frames)
 
 
@@ -609,8 +613,8 @@ class _Host:
     def __init__(self, fw, session=0x2222):
         self.fw = fw
         fw.set_edge_timing(False)  # flags here are the command flags (edge timing: test_edge_velocity.py)
-        self.hs = P.HostSession(session)
-        self.dec = P.FrameDecoder(P.Direction.TO_HOST)
+        self.hs = protocol.HostSession(session)
+        self.dec = protocol.FrameDecoder(protocol.Direction.TO_HOST)
         self.t_us = 0
 
     def send(self, wire: bytes) -> None:
@@ -625,12 +629,12 @@ class _Host:
         return out
 
     def tlms(self, frames):
-        return [f for f in frames if isinstance(f, P.Telemetry)]
+        return [f for f in frames if isinstance(f, protocol.Telemetry)]
 
     def handshake_and_arm(self):
         self.send(self.hs.hello(0xABCD))
         frames = self.tick()
-        assert isinstance(frames[0], P.HelloAck) and frames[0].nonce == 0xABCD
+        assert isinstance(frames[0], protocol.HelloAck) and frames[0].nonce == 0xABCD
         self.send(self.hs.arm())
         return self.tlms(self.tick())[-1]
 
@@ -644,9 +648,9 @@ def test_fw_boot_outputs_low_and_silent_until_connected():
         assert fw.take_tx() == b'' and fw.pwm_applied() == 0
         fw.set_host_connected(True)
         fw.tick(2000)
-        (tlm,) = P.FrameDecoder().feed(fw.take_tx())
-        assert isinstance(tlm, P.Telemetry) and tlm.session == 0
-        assert tlm.mcu_state is P.McuState.DISARMED and tlm.pwm_applied == 0
+        (tlm,) = protocol.FrameDecoder().feed(fw.take_tx())
+        assert isinstance(tlm, protocol.Telemetry) and tlm.session == 0
+        assert tlm.mcu_state is protocol.McuState.DISARMED and tlm.pwm_applied == 0
 
 
 @needs_fw
@@ -654,17 +658,17 @@ def test_fw_cmd_applied_and_telemetry_decoded():
     with fw_core.FirmwareCore() as fw:
         host = _Host(fw)
         tlm = host.handshake_and_arm()
-        assert fw.state() == 'ARMED' and tlm.state == P.McuState.ARMED and fw.session() == 0x2222
+        assert fw.state() == 'ARMED' and tlm.state == protocol.McuState.ARMED and fw.session() == 0x2222
         host.fw.set_encoder(321)  # within the 1000-count encoder-jump limit
         fw.set_time(host.t_us + 250)  # the CMD arrives 0.25 ms into the interval
         host.send(host.hs.cmd(100, tlm.seq))
         assert fw.pwm_applied() == 100  # applied on arrival (PROTOCOL §6)
         t1 = host.tlms(host.tick())[0]
         assert t1.encoder_counts == 321 and t1.pwm_applied == 75  # 0 for 250 us, 100 for 750 us
-        assert t1.applied_answers_seq == tlm.seq and t1.flags == P.TlmFlag.CMD_VALID
+        assert t1.applied_answers_seq == tlm.seq and t1.flags == protocol.TlmFlag.CMD_VALID
         t2 = host.tlms(host.tick())[0]
         assert t2.pwm_applied == 100 and t2.applied_answers_seq == tlm.seq
-        assert t2.flags == P.TlmFlag.CMD_VALID and t2.seq == P.seq_delta(t1.seq, -1)
+        assert t2.flags == protocol.TlmFlag.CMD_VALID and t2.seq == protocol.seq_delta(t1.seq, -1)
         assert t2.t_us - t1.t_us == 1000
 
 
@@ -680,7 +684,7 @@ def test_fw_clamps_pwm(pwm, applied):
         assert fw.pwm_applied() == applied
         t = host.tlms(host.tick())[0]
         assert t.pwm_applied == applied
-        assert bool(t.flags & P.TlmFlag.PWM_CLAMPED) == (pwm != applied)
+        assert bool(t.flags & protocol.TlmFlag.PWM_CLAMPED) == (pwm != applied)
 
 
 @needs_fw
@@ -700,11 +704,11 @@ def test_fw_watchdog_latches_fault_until_arm():
                 zero_at = host.t_us
         assert zero_at is not None and zero_at - t_last_cmd <= 100_000 + 1000
         assert zero_at - t_last_cmd >= 100_000  # not early either
-        assert fw.state() == 'FAULT' and fw.faults() & P.Fault.WATCHDOG
+        assert fw.state() == 'FAULT' and fw.faults() & protocol.Fault.WATCHDOG
         host.send(host.hs.cmd(90, tlm.seq))  # commands alone do not clear the latch
         frames = host.tick(5)
         assert fw.pwm_applied() == 0 and fw.state() == 'FAULT'
-        assert all(t.state == P.McuState.FAULT and t.pwm_applied == 0 for t in host.tlms(frames))
+        assert all(t.state == protocol.McuState.FAULT and t.pwm_applied == 0 for t in host.tlms(frames))
         host.send(host.hs.disarm())  # neither does DISARM
         host.tick()
         assert fw.state() == 'FAULT'
@@ -727,7 +731,7 @@ def test_fw_dtr_drop_disarms_and_drops_session():
         fw.set_host_connected(False)
         host.tick()
         assert fw.pwm_applied() == 0 and fw.state() == 'DISARMED' and fw.session() == 0
-        assert fw.faults() & P.Fault.HOST_LINK_LOST and fw.take_tx() == b''
+        assert fw.faults() & protocol.Fault.HOST_LINK_LOST and fw.take_tx() == b''
         fw.set_host_connected(True)
         host.send(host.hs.cmd(-60, tlm.seq))  # old session: rejected
         host.tick()
@@ -739,7 +743,7 @@ def test_fw_rejects_old_session_duplicates_and_reordering():
     with fw_core.FirmwareCore() as fw:
         host = _Host(fw, session=100)
         tlm = host.handshake_and_arm()
-        old = P.HostSession(99, first_seq=500)
+        old = protocol.HostSession(99, first_seq=500)
         dup = host.hs.cmd(50, tlm.seq)
         host.send(dup)
         host.tick()
@@ -775,7 +779,7 @@ def test_fw_random_garbage_then_valid_frame():
         fw.feed_rx(rng.randbytes(65536))
         host.send(host.hs.hello(7))  # starts with 0x00 (PROTOCOL §10)
         frames = host.tick()
-        assert isinstance(frames[0], P.HelloAck) and frames[0].nonce == 7
+        assert isinstance(frames[0], protocol.HelloAck) and frames[0].nonce == 7
         assert fw.session() == host.hs.session
 
 
@@ -788,7 +792,7 @@ def test_fw_ping_pong_max_payload():
         data = bytes(range(54))
         host.send(host.hs.ping(data))
         frames = host.tick()
-        assert isinstance(frames[0], P.Pong) and frames[0].data == data
+        assert isinstance(frames[0], protocol.Pong) and frames[0].data == data
 
 
 @needs_fw
@@ -800,7 +804,7 @@ def test_fw_closed_loop_with_simulated_plant():
         position = 0.0
         target = 2000.0
         for _ in range(400):
-            pwm = P.pwm_to_wire(0.5 * (target - tlm.encoder_counts))
+            pwm = protocol.pwm_to_wire(0.5 * (target - tlm.encoder_counts))
             host.send(host.hs.cmd(pwm, tlm.seq))
             position += 0.05 * fw.pwm_applied()  # plant integrates the PWM held over the tick
             fw.set_encoder(int(position))
