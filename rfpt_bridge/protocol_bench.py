@@ -1,6 +1,12 @@
-"""Throughput benchmark of the streaming frame decoder (``rfpt-protocol-bench``)."""
+"""Throughput of the streaming frame decoder (``rfpt-protocol-bench``, ``python -m rfpt_bridge.protocol_bench``).
+
+Feeds a seeded stream of random frames, every second one with a bit flipped, through
+:class:`rfpt_bridge.stream.FrameDecoder` in 4 KiB chunks and prints frames/s and the accepted and rejected
+counts (the counts are the same on every machine for a given ``--frames`` and ``--seed``).
+"""
 from __future__ import annotations
 
+import argparse
 import random
 import sys
 import time
@@ -10,9 +16,22 @@ from rfpt_bridge.framing import MAX_PAYLOAD_SIZE
 from rfpt_bridge.frames import Arm, Cmd, Disarm, Frame, Hello, HelloAck, Ping, Pong, Telemetry, encode_frame
 from rfpt_bridge.stream import FrameDecoder
 
+__all__ = ['random_frame', 'bench_decoder', 'build_arg_parser', 'main']
 
-# ---- throughput benchmark (python -m rfpt_bridge.protocol bench N) ------------------------------
-def _random_frame(rng: random.Random) -> Frame:
+
+def random_frame(rng: random.Random) -> Frame:
+    """A frame of a random type with random valid field values.
+
+    Parameters
+    ----------
+    rng : random.Random
+        Seeded generator.
+
+    Returns
+    -------
+    Frame
+        One of the eight frame types, equally likely.
+    """
     kind = rng.randrange(8)
     s, q = rng.randrange(1, 1 << 16), rng.randrange(1 << 16)
     if kind == 0:
@@ -51,7 +70,7 @@ def bench_decoder(n_frames: int = 100000, seed: int = 1) -> Dict[str, float]:
         ``frames``, ``seconds``, ``frames_per_s``, ``accepted``, ``rejected``.
     """
     rng = random.Random(seed)
-    pool = [encode_frame(_random_frame(rng)) for _ in range(512)]
+    pool = [encode_frame(random_frame(rng)) for _ in range(512)]
     stream = bytearray()
     for i in range(n_frames):
         wire = bytearray(pool[i % len(pool)])
@@ -70,18 +89,26 @@ def bench_decoder(n_frames: int = 100000, seed: int = 1) -> Dict[str, float]:
             'accepted': float(dec.frames_ok), 'rejected': float(rejected)}
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """``python -m rfpt_bridge.protocol bench [N]``: print decoder throughput."""
-    args = sys.argv[1:] if argv is None else argv
-    usage = 'usage: rfpt-protocol-bench bench [N_FRAMES]   (decoder throughput on N_FRAMES frames, default 100000)'
-    if args and args[0] in ('-h', '--help'):
-        print(usage)
-        return 0
-    if not args or args[0] != 'bench':
-        print(usage, file=sys.stderr)
-        return 2
-    n = int(args[1]) if len(args) > 1 else 100000
-    r = bench_decoder(n)
+def build_arg_parser() -> argparse.ArgumentParser:
+    """The ``rfpt-protocol-bench`` command line."""
+    ap = argparse.ArgumentParser(
+        prog='rfpt-protocol-bench',
+        description='Throughput of the streaming frame decoder: a seeded stream of random frames, every '
+                    'second one with a bit flipped, fed in 4 KiB chunks; prints frames/s and the accepted '
+                    'and rejected counts.')
+    ap.add_argument('--frames', type=int, default=100000, metavar='N',
+                    help='frames in the stream, half of them with a bit flipped (default: %(default)s)')
+    ap.add_argument('--seed', type=int, default=1, help='RNG seed (default: %(default)s)')
+    return ap
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Entry point of ``rfpt-protocol-bench`` (``args``: argv list without the program name)."""
+    ap = build_arg_parser()
+    ns = ap.parse_args(sys.argv[1:] if args is None else args)
+    if ns.frames < 1:
+        ap.error(f'--frames must be >= 1, got {ns.frames}')
+    r = bench_decoder(ns.frames, ns.seed)
     print(f"{int(r['frames'])} frames in {r['seconds']:.3f} s: {r['frames_per_s']:.0f} frames/s "
           f"(accepted {int(r['accepted'])}, rejected {int(r['rejected'])})")
     return 0

@@ -326,7 +326,7 @@ def test_invalid_vectors_rejected(v):
 
 
 def _random_frame(rng: random.Random) -> protocol.Frame:
-    return protocol_bench._random_frame(rng)
+    return protocol_bench.random_frame(rng)
 
 
 def test_round_trip_random_frames():
