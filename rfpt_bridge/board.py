@@ -14,7 +14,7 @@ replaying 100+ missed ticks in a burst would trip the firmware watchdog on an ar
    the monotonic clock from the moment that tick ran, clipped to the interval). A CMD drives the
    PWM on arrival (PROTOCOL §6); the emulator records each change of the output in the interval.
    Measuring from when the tick *ran* rather than when it was due keeps the emulator's own
-   wake-up lag (~0.1 ms at the median on a shared VM) out of the command delay: a Teensy's tick
+   wake-up lag (docs/TIMING.md, "The serial path") out of the command delay: a Teensy's tick
    interrupt is on time, and its telemetry leaves at once;
 2. at the tick's due time: the plant integrates the interval that just ended with the PWM as it
    was driven (:meth:`GearMotorPlant.step_switching` at the change; bytes that came while the

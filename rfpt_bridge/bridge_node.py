@@ -7,7 +7,8 @@ docs/PROTOCOL.md; bench how-to: docs/BENCH.md.
 
 Topics (relative names, like the simulator's):
 
-- ``joint_states`` (sensor_msgs/JointState, out, best effort depth 1): one per telemetry frame;
+- ``joint_states`` (sensor_msgs/JointState, out, the loop contract's publisher QoS
+  :data:`rfpt_common.contract.JOINT_STATES`, like the simulator's): one per telemetry frame;
   ``name = [joint_name]``, ``position = [initial_position_rad + counts·2π/counts_per_rev]``,
   ``velocity = [edge_velocity·2π/counts_per_rev]`` (the board's encoder-edge velocity, counts/s,
   PROTOCOL §6.1; empty if the TLM lacks the ``EDGE_VELOCITY`` flag, i.e. the board cannot time
@@ -22,7 +23,8 @@ Topics (relative names, like the simulator's):
   agrees with the host clock within 1 s (same board still running), else the host-clock gap (board
   rebooted). Stamps never go backwards. The MCU time itself is in ``/diagnostics``
   (``mcu_t_us`` of the last frame, ``ros_time_base_ns`` = ``t_ros0``).
-- ``rfpt/command`` (sensor_msgs/JointState, in, best effort depth 1): ``effort = [pwm]``,
+- ``rfpt/command`` (sensor_msgs/JointState, in, best effort depth 1,
+  :data:`rfpt_common.contract.COMMAND`): ``effort = [pwm]``,
   ``header.stamp`` = stamp of the joint state it answers. The bridge keeps a map stamp → telemetry
   seq (``stamp_map_size`` entries) and sends ``CMD(pwm, answers_seq)``. Refused and never sent
   (each counted): a command not naming ``joint_name`` (``wrong_joint``); non-finite or missing effort; ``|round(pwm)| > pwm_limit``; a stamp it never
@@ -47,15 +49,16 @@ FAULT); ``~/disarm``: active → deactivate, else STOP. Both wait up to ``arm_ti
 telemetry showing the new state. The board is DISARMED after every (re)connection; only activation
 (``arm_on_start``: first connection only) or ``~/arm`` arms it.
 
-Threads: the serial reader thread (:class:`SerialLink`) owns the port — open, HELLO handshake,
-reads, reconnect with exponential backoff after ``SerialException``/``OSError`` or
-``telemetry_lost_s`` of silence — and publishes the joint states; the main thread takes commands
+Threads: the serial reader thread (:class:`rfpt_bridge.serial_link.SerialLink`, no rclpy) owns the
+port — open, HELLO handshake, reads, reconnect with exponential backoff after
+``SerialException``/``OSError`` or ``telemetry_lost_s`` of silence — and publishes the joint states; the main thread takes commands
 from a :class:`~rfpt_common.fast_loop.DirectSubscription` and writes CMD frames; the
 executor thread serves services, parameters and the diagnostics timer. No blocking read outside
 the reader thread.
 
 Running it as a process: ``rfpt-bridge --ros-args -p port:=/dev/serial/by-id/... -p
-arm_on_start:=true`` or :func:`start_bridge_process` (argv from :func:`bridge_command`).
+arm_on_start:=true`` or :func:`rfpt_bridge.processes.start_bridge_process` (argv from
+:func:`~rfpt_bridge.processes.bridge_command`).
 """
 from __future__ import annotations
 

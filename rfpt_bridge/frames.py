@@ -216,7 +216,7 @@ class Frame:
                                        f'got {len(payload)} B')
         # Unpacked with the type's own layout (and session/seq with the header's), every value is an
         # int in its field's range by construction, so the validating __post_init__ is skipped on
-        # this 1 kHz path (measured: decode_raw of a TLM 12.6 -> 3.0 µs, FrameDecoder.feed 24.9 -> 11.7 µs).
+        # this 1 kHz path (figure: docs/TIMING.md, "What was cut in the bridge").
         names = _FIELD_NAMES.get(cls)
         if names is None:
             names = _FIELD_NAMES[cls] = ('session', 'seq') + tuple(name for name, _, _ in cls._FIELDS)

@@ -1,8 +1,8 @@
 """Serial link codec between the host and the Teensy motor controller (docs/PROTOCOL.md).
 
-Pure standard library (no numpy, no rclpy), so the bridge node, the board emulator, the tests and
-offline tools share it. The C++ side (``firmware/rfpt_fw_core``) implements the same spec; both
-are checked byte for byte against ``test/vectors/frames.json``.
+Pure standard library (no numpy, no rclpy), so the bridge's serial link, the tests and offline tools
+share it. The C++ side (``firmware/rfpt_fw_core``, which the board emulator runs) implements the same
+spec; both are checked byte for byte against ``test/vectors/frames.json``.
 
 Wire format (PROTOCOL §1-§2): each frame is COBS-encoded and terminated by one 0x00 byte; the
 decoded frame is ``ver u8 | type u8 | session u16 | seq u16 | payload | crc32 u32``, little-endian,

@@ -1,6 +1,8 @@
 """Host end of the serial link (docs/PROTOCOL.md §5, §10): reader thread, handshake, sessions, MCU time
-stamps, reconnects; and the joint state of one telemetry frame. No rclpy: :class:`SerialLink` runs (and is
-tested) without ROS; the bridge node (:mod:`rfpt_bridge.bridge_node`) wraps it.
+stamps, reconnects; and the joint state of one telemetry frame.
+
+No rclpy: :class:`SerialLink` runs (and is tested) without ROS; the bridge node
+(:mod:`rfpt_bridge.bridge_node`) wraps it.
 """
 from __future__ import annotations
 
@@ -124,7 +126,8 @@ class SerialLink:
         self.last_tlm_ns = 0
         self.stale = True
         self.connected_since_ns = 0
-        # MCU time base (module docstring): unwrapped stamps, continuous across reconnects
+        # MCU time base (the header.stamp rule of rfpt_bridge.bridge_node): unwrapped stamps,
+        # continuous across reconnects
         self._t_us_prev: Optional[int] = None
         self._stamp_prev_ns: Optional[int] = None
         self._prev_arrival_ns = 0
@@ -372,8 +375,8 @@ class SerialLink:
     def _read(self, ser) -> bytes:
         """What the port has now, waiting up to ``READ_TIMEOUT_S`` for the first byte.
 
-        One ``select`` and one ``read`` of the descriptor per wake-up (measured: pyserial's
-        ``in_waiting`` + ``read(1)`` + ``read(n)`` took three wake-ups' worth of calls per frame).
+        One ``select`` and one ``read`` of the descriptor per wake-up instead of pyserial's
+        ``in_waiting`` + ``read(1)`` + ``read(n)`` (figure: docs/TIMING.md, "What was cut in the bridge").
         """
         err = self._io_error
         if err is not None:
