@@ -18,6 +18,15 @@ from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 __all__ = ['bridge_command', 'start_bridge_process', 'emulator_command', 'wait_for_port', 'start_emulator_process']
 
 
+def _param_text(value: object) -> str:
+    """A parameter value as command-line text: bools as ``true``/``false``, floats exactly (repr)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
 def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
                    extra_args: Sequence[str] = ()) -> List[str]:
     """argv running the bridge in a child process with this interpreter.
@@ -48,12 +57,7 @@ def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
     BRIDGE_PARAMS.validate(values)
     cmd = [sys.executable, '-m', 'rfpt_bridge.bridge_node', '--ros-args']
     for name, value in values.items():
-        if isinstance(value, bool):
-            text = 'true' if value else 'false'
-        elif isinstance(value, str):
-            text = value if value else "''"
-        else:
-            text = repr(value) if isinstance(value, float) else str(value)
+        text = "''" if value == '' else _param_text(value)  # an empty string must stay a string
         cmd += ['-p', f'{name}:={text}']
     cmd += [str(a) for a in extra_args]
     return cmd
@@ -70,14 +74,6 @@ def start_bridge_process(port: str, params: Optional[Mapping[str, object]] = Non
         writes ``summary_file`` and exits).
     """
     return subprocess.Popen(bridge_command(port, params, extra_args), **popen_kwargs)
-
-
-def _param_text(value: object) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def emulator_command(plant_overrides: Optional[Mapping[str, object]] = None,
