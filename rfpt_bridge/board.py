@@ -193,6 +193,10 @@ class BoardEmulator:
             self.trace.save()
             self.trace.enabled = False
 
+    def request_stop(self) -> None:
+        """Ask the tick thread to stop (thread/signal safe); :meth:`stop` also joins it and closes the port."""
+        self._stop.set()
+
     def wait(self, timeout_s: Optional[float] = None) -> bool:
         """Block until stopped; True if stopped."""
         return self._stop.wait(timeout_s)

@@ -143,7 +143,7 @@ def main(args=None) -> int:
         return 2
 
     def _stop(_signum, _frame):
-        emu._stop.set()
+        emu.request_stop()
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)

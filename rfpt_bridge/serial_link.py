@@ -405,8 +405,7 @@ class SerialLink:
             ser.reset_input_buffer()  # stale bytes of an earlier connection
         except (serial.SerialException, OSError, AttributeError):
             pass
-        self.decoder._buf.clear()  # drop any partial frame of the previous connection
-        self.decoder._overflow = False
+        self.decoder.discard_partial()  # of the previous connection
         self._resyncing = True
         self._handshake(ser)
         self.counters['connects'] += 1

@@ -63,6 +63,11 @@ length_errors : int
         for kind in self._KINDS:
             setattr(self, f'{kind}_errors', 0)
 
+    def discard_partial(self) -> None:
+        """Drop a partly received frame (e.g. of a previous connection); the counters are kept."""
+        self._buf.clear()
+        self._overflow = False
+
     @property
     def frame_errors(self) -> int:
         """All non-CRC drops (oversize + cobs + short + version + type + length), PROTOCOL §8."""

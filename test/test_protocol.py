@@ -458,6 +458,18 @@ def test_decoder_fuzz_never_raises_and_only_valid_frames(stream, cuts):
     assert protocol.FrameDecoder().feed(stream) == out
 
 
+def test_decoder_discard_partial_drops_the_torn_frame_and_keeps_counters():
+    """A reconnect drops the partly received frame: the next whole frame decodes, the torn one is not
+    counted, the counters so far are kept."""
+    wire = protocol.encode_frame(protocol.Telemetry(1, 2, t_us=3))
+    dec = protocol.FrameDecoder(protocol.Direction.TO_HOST)
+    dec.feed(b'\x07' + wire)
+    dec.feed(wire[:10])
+    dec.discard_partial()
+    (tlm,) = dec.feed(wire)
+    assert tlm.t_us == 3 and dec.frames_ok == 1 and dec.crc_errors + dec.frame_errors == 1  # the garbage before
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=2000))
 def test_decoder_fuzz_raw_bytes(data):
