@@ -313,8 +313,9 @@ class TestCleanLink:
             stamps = [s[0] for s in got]
             assert all(b > a for a, b in zip(stamps, stamps[1:]))
             assert all(s % 1_000_000 == 0 for s in stamps)
-            span_ms = (stamps[-1] - stamps[0]) / 1e6
-            assert 990 <= span_ms <= 1500, span_ms
+            # from t0, not from the first sample after it: this node may miss that one under load
+            span_ms = (stamps[-1] - t0) / 1e6
+            assert 1000 <= span_ms <= 1500, span_ms
             # one joint state per tick leaves the bridge (this test node may miss some when the
             # host is loaded: best effort, depth 1); the bridge counts every TLM and every gap
             assert int(d['tlm_frames']) >= span_ms, d
