@@ -27,8 +27,9 @@ Topics (relative names, like the simulator's):
   :data:`rfpt_common.contract.COMMAND`): ``effort = [pwm]``,
   ``header.stamp`` = stamp of the joint state it answers. The bridge keeps a map stamp → telemetry
   seq (``stamp_map_size`` entries) and sends ``CMD(pwm, answers_seq)``. Refused and never sent
-  (each counted): a command not naming ``joint_name`` (``wrong_joint``); non-finite or missing effort; ``|round(pwm)| > pwm_limit``; a stamp it never
-  published (``unmatched``) or of an earlier session; an answer to telemetry older than
+  (each counted): a command not naming ``joint_name`` (``wrong_joint``); non-finite or missing
+  effort; ``|round(pwm)| > pwm_limit``; a stamp it never published (``unmatched``) or of an
+  earlier session; an answer to telemetry older than
   ``command_stale_s`` (``stale``); an answer not newer than the last one sent (``superseded``);
   link down or telemetry stale. A refused command leaves the MCU holding its previous PWM; the MCU
   watchdog (100 ms without a CMD → PWM 0, FAULT latched) covers a controller that keeps failing.
@@ -51,10 +52,10 @@ telemetry showing the new state. The board is DISARMED after every (re)connectio
 
 Threads: the serial reader thread (:class:`rfpt_bridge.serial_link.SerialLink`, no rclpy) owns the
 port — open, HELLO handshake, reads, reconnect with exponential backoff after
-``SerialException``/``OSError`` or ``telemetry_lost_s`` of silence — and publishes the joint states; the main thread takes commands
-from a :class:`~rfpt_common.fast_loop.DirectSubscription` and writes CMD frames; the
-executor thread serves services, parameters and the diagnostics timer. No blocking read outside
-the reader thread.
+``SerialException``/``OSError`` or ``telemetry_lost_s`` of silence — and publishes the joint
+states; the main thread takes commands from a :class:`~rfpt_common.fast_loop.DirectSubscription`
+and writes CMD frames; the executor thread serves services, parameters and the diagnostics timer.
+No blocking read outside the reader thread.
 
 Running it as a process: ``rfpt-bridge --ros-args -p port:=/dev/serial/by-id/... -p
 arm_on_start:=true`` or :func:`rfpt_bridge.processes.start_bridge_process` (argv from
