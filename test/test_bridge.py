@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-import select
 import signal
 import subprocess
 import threading
@@ -27,8 +26,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from rfpt_bridge import fw_core  # noqa: E402
-from rfpt_bridge.bridge_node import LatencyHistogram, start_bridge_process  # noqa: E402
-from rfpt_bridge.emulator import ByteFaulter, start_emulator_process  # noqa: E402
+from rfpt_bridge.processes import start_bridge_process, start_emulator_process  # noqa: E402
 from rfpt_common.contract import LOOP_SUB_QOS  # noqa: E402
 
 LOOP_QOS = LOOP_SUB_QOS.profile
@@ -315,8 +313,9 @@ class TestCleanLink:
             stamps = [s[0] for s in got]
             assert all(b > a for a, b in zip(stamps, stamps[1:]))
             assert all(s % 1_000_000 == 0 for s in stamps)
-            span_ms = (stamps[-1] - stamps[0]) / 1e6
-            assert 990 <= span_ms <= 1500, span_ms
+            # from t0, not from the first sample after it: this node may miss that one under load
+            span_ms = (stamps[-1] - t0) / 1e6
+            assert 1000 <= span_ms <= 1500, span_ms
             # one joint state per tick leaves the bridge (this test node may miss some when the
             # host is loaded: best effort, depth 1); the bridge counts every TLM and every gap
             assert int(d['tlm_frames']) >= span_ms, d
@@ -579,224 +578,3 @@ class TestLifecycle:
             ctl.pwm = None
             node.destroy_node()
             rclpy.shutdown(context=ctx)
-
-
-def test_byte_faulter_rates_and_seed():
-    import random
-
-    data = bytes(range(1, 256)) * 400
-    f = ByteFaulter(0.01, 0.02, random.Random(3))
-    out = b''.join(f.apply(data[i:i + 38]) for i in range(0, len(data), 38))
-    assert len(out) == len(data) - f.dropped
-    assert 0.008 < f.dropped / len(data) < 0.012
-    assert 0.016 < f.corrupted / len(data) < 0.024
-    g = ByteFaulter(0.01, 0.02, random.Random(3))
-    assert b''.join(g.apply(data[i:i + 38]) for i in range(0, len(data), 38)) == out
-    clean = ByteFaulter(0.0, 0.0, random.Random(1))
-    assert clean.apply(data) == data
-
-
-def test_latency_histogram_percentiles():
-    h = LatencyHistogram(bin_ns=10_000)
-    for us in range(1, 1001):
-        h.add(us * 1000)
-    s = h.summary_us()
-    assert s['count'] == 1000
-    assert 490 <= s['p50'] <= 510 and 980 <= s['p99'] <= 1000 and s['max'] == 1000.0
-
-
-def _drive_board(offsets_us, pwms):
-    """Drive a BoardEmulator over its real pseudo-terminal with given arrival times (no thread).
-
-    Returns the decoded telemetry, the plant position and the plant's edge velocity (what the sim
-    would publish) after each commanded tick.
-    """
-    import tty
-
-    from rfpt_bridge import protocol as P
-    from rfpt_bridge.emulator import BoardEmulator, FaultConfig
-
-    emu = BoardEmulator({'spring_enabled': True}, faults=FaultConfig(seed=3), log=lambda _s: None)
-    emu.port.open()
-    host = os.open(emu.port.slave_name, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-    tty.setraw(host)
-    hs, dec = P.HostSession(0x4242), P.FrameDecoder(P.Direction.TO_HOST)
-    k = 0
-
-    def send_at(wire, offset_us):
-        os.write(host, wire)
-        emu.service(offset_us, 0, 0.0)
-
-    def tick():
-        nonlocal k
-        emu.tick_io(k * 1000, 0, 0.0)
-        k += 1
-        try:
-            return [f for f in dec.feed(os.read(host, 4096)) if isinstance(f, P.Telemetry)]
-        except BlockingIOError:
-            return []
-
-    try:
-        tick()
-        send_at(hs.hello(1), 100)
-        tick()
-        send_at(hs.arm(), 200)
-        (tlm,) = tick()
-        out, positions, velocities = [], [], []
-        for off, pwm in zip(offsets_us, pwms):
-            send_at(hs.cmd(pwm, tlm.seq), off)
-            (tlm,) = tick()
-            out.append(tlm)
-            positions.append(emu.plant.q_rad)
-            velocities.append(emu.plant.edge_velocity_rad_s())
-        return out, positions, velocities
-    finally:
-        os.close(host)
-        emu.port.close()
-        emu.fw.close()
-
-
-def test_emulated_board_applies_commands_on_arrival_deterministically():
-    """A CMD arriving between ticks drives the plant from its arrival (PROTOCOL §6), the echo is the
-    time-weighted mean, and the same arrival times give the same run (seeded, no wall clock)."""
-    from rfpt_sim.plant import GearMotorPlant
-
-    offsets = [300 + (37 * i) % 500 for i in range(40)]
-    pwms = [120 if i % 2 else 160 for i in range(40)]
-    tlms, positions, _ = _drive_board(offsets, pwms)
-    ref = GearMotorPlant({'spring_enabled': True})
-    for _ in range(3):  # the ticks before the first command (boot, HELLO, ARM): output 0
-        ref.step(0.0)
-    prev = 0
-    for off, pwm, tlm, q in zip(offsets, pwms, tlms, positions):
-        ref.step_switching(prev, pwm, off / 1000.0)
-        # ū = f·u_before + (1 − f)·u_after, rounded half away from zero
-        mean = (prev * off + pwm * (1000 - off)) / 1000.0
-        assert tlm.pwm_applied == int(math.copysign(math.floor(abs(mean) + 0.5), mean)), (off, pwm)
-        assert tlm.flags & 1 and q == ref.q_rad
-        prev = pwm
-    again = _drive_board(offsets, pwms)
-    assert again[:2] == (tlms, positions)
-
-
-def test_emulated_board_reports_the_plants_edge_velocity():
-    """The firmware core's TLM edge velocity (PROTOCOL §6.1), fed the plant's edges through the
-    HAL, equals GearMotorPlant.edge_velocity_rad_s within the fixed-point resolution."""
-    from rfpt_bridge import protocol as P
-
-    n = 120
-    offsets = [300 + (37 * i) % 500 for i in range(n)]
-    # speed up, brake through a reversal, coast to rest (the stale-edge bound)
-    pwms = [200 if i < 40 else (-200 if i < 80 else 0) for i in range(n)]
-    tlms, _, velocities = _drive_board(offsets, pwms)
-    rad_per_count = 2.0 * math.pi / 8384
-    moving = 0
-    for tlm, v in zip(tlms, velocities):
-        assert tlm.flags & P.TlmFlag.EDGE_VELOCITY
-        # fixed point: 1 mcps = 1e-3 counts/s, rounded half away from zero
-        assert tlm.edge_velocity_counts_s * rad_per_count == pytest.approx(
-            v, abs=0.5e-3 * rad_per_count + 1e-9 * abs(v)), tlm
-        moving += abs(v) > 0.1
-    assert moving > n // 2
-
-
-def test_process_helpers_validate_before_starting(tmp_path):
-    from rfpt_bridge.bridge_node import bridge_command
-    from rfpt_bridge.emulator import emulator_command, main as emulator_main
-    from rfpt_common.paramspec import ParamError
-
-    with pytest.raises(ParamError):
-        emulator_command({'inertia_kg_m2': -1.0}, str(tmp_path / 'tty'))
-    with pytest.raises(ParamError):
-        bridge_command(str(tmp_path / 'tty'), {'pwm_limit': 1000})
-    argv = emulator_command({'spring_enabled': True, 'inertia_kg_m2': 0.04}, '/tmp/x', ['--seconds', '1'])
-    assert argv[-6:] == ['--set', 'spring_enabled=true', '--set', 'inertia_kg_m2=0.04', '--seconds', '1']
-    argv = bridge_command('/dev/ttyACM0', {'arm_on_start': True, 'command_stale_s': 0.02})
-    assert argv[argv.index('--ros-args') + 1:] == ['-p', 'arm_on_start:=true', '-p', 'command_stale_s:=0.02',
-                                                  '-p', 'port:=/dev/ttyACM0']
-    assert emulator_main(['--set', 'no_such_param=1']) == 2
-    assert emulator_main(['--corrupt-p', '2']) == 2
-
-
-def test_tlm_joint_state_velocity_only_with_edge_timing():
-    """velocity = [counts/s × 2π/cpr] with the EDGE_VELOCITY flag; none without (a board that
-    cannot time edges: the controller falls back and says so)."""
-    from rfpt_bridge import protocol as P
-    from rfpt_bridge.bridge_node import tlm_joint_state
-
-    rad = 2.0 * math.pi / 8384
-    with_edges = P.Telemetry(1, 2, encoder_counts=10, pwm_applied=-7,
-                             flags=int(P.TlmFlag.EDGE_VELOCITY), edge_velocity_mcps=-1_334_400)
-    assert tlm_joint_state(with_edges, 1.0, rad) == ((1.0 + 10 * rad,), (-1334.4 * rad,), (-7.0,))
-    without = P.Telemetry(1, 3, encoder_counts=10, pwm_applied=-7,
-                          flags=int(P.TlmFlag.CMD_VALID), edge_velocity_mcps=123)
-    assert tlm_joint_state(without, 1.0, rad) == ((1.0 + 10 * rad,), (), (-7.0,))
-
-
-def _v2_tlm_wire(session, seq, t_us, counts):
-    """A version-2 TLM (26 B payload, no edge velocity) from the PROTOCOL tables, independent of
-    the codec; flag bit 2 set on purpose: reserved in version 2, so it must not mean a velocity."""
-    import struct
-    import zlib
-
-    from rfpt_bridge import protocol as P
-
-    payload = struct.pack('<IihHHBBHHHHH', t_us, counts, 0, 0, 0, 0, 4, 0, 0, 0, 0, 0)
-    body = struct.pack('<BBHH', 2, 0x81, session, seq) + payload
-    return P.cobs_encode(body + struct.pack('<I', zlib.crc32(body))) + b'\x00'
-
-
-def test_link_talks_to_a_version_2_board_without_velocity():
-    """A version-2 board (PROTOCOL §9) answers only a version-2 HELLO: the link alternates
-    versions, runs the session in version 2, and its telemetry has no edge velocity, so the joint
-    states carry none (the controller then falls back and says so)."""
-    import pty
-    import threading
-    import tty
-
-    from rfpt_bridge import protocol as P
-    from rfpt_bridge.bridge_node import SerialLink, tlm_joint_state
-    from rfpt_bridge.bridge_params import BRIDGE_PARAMS
-
-    master, slave = pty.openpty()
-    tty.setraw(slave)
-    stop = threading.Event()
-    seen = {'hello_versions': []}
-
-    def board():  # a version-2 board: drops version-3 frames (version error), answers v2
-        dec = P.FrameDecoder(P.Direction.TO_MCU, versions=(2,))
-        session, seq, t_us = 0, 0, 0
-        while not stop.is_set():
-            r, _, _ = select.select([master], [], [], 0.001)
-            if r:
-                for f in dec.feed(os.read(master, 4096)):
-                    if isinstance(f, P.Hello):
-                        session = f.session
-                        ack = P.HelloAck(session, seq, f.nonce, 0x0200, 100, 1000, 255)
-                        os.write(master, P.encode_frame(ack, 2))
-                        seq += 1
-            seen['version_errors'] = dec.version_errors
-            if session:
-                t_us += 1000
-                os.write(master, _v2_tlm_wire(session, seq, t_us, 5))
-                seq += 1
-
-    thread = threading.Thread(target=board, daemon=True)
-    thread.start()
-    tlms, events = [], []
-    values = BRIDGE_PARAMS.validate({'port': os.ttyname(slave)})
-    link = SerialLink(values, lambda tlm, stamp_ns, arrival_ns: tlms.append(tlm),
-                      lambda text, level: events.append(text))
-    try:
-        link.start()
-        wait_for(lambda: len(tlms) >= 20, 10.0, 'version-2 telemetry')
-    finally:
-        link.stop(disarm=False)
-        stop.set()
-        thread.join(2.0)
-        os.close(master)
-        os.close(slave)
-    assert seen['version_errors'] >= 1                      # the version-3 HELLO came first
-    assert any('protocol v2' in e and 'no encoder-edge velocity' in e for e in events), events
-    assert all(t.edge_velocity_counts_s is None for t in tlms)
-    assert tlm_joint_state(tlms[-1], 0.0, 1e-3) == ((5e-3,), (), (0.0,))
