@@ -34,6 +34,8 @@
     command_delay_estimate: false  # paper (project default differs)
     # Relax each virtual iteration by 1 - f (f = command_delay_fraction, estimated or fixed): a candidate that acts only for part of the next interval moves the response less, and full virtual steps then act like a higher adaptation gain that loses phase margin (docs/FORECAST.md). f = 0 (lockstep, the paper) leaves the paper's iteration unchanged; true or false
     virtual_steps_scale_with_delay: false  # paper (project default differs)
+    # Relaxation r of each virtual iteration, D_j = D_{j-1} + r·(G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}) (times 1 - f with virtual_steps_scale_with_delay). 1 = the paper's full step. The forecast hardly sees a candidate's effect within its horizon (slope dŷ/dQ ≈ 0.03-0.05 of ~1 rad/s² per PWM), so each full virtual step adds nearly the real step's correction again: s = 3 acts as a triple adaptation gain and starts limit cycles at the velocity reversals of plants with little dead zone or stiction. 0.5: the s - 1 = 2 virtual steps of s = 3 weigh together as one real step (docs/FORECAST.md). 0 makes s > 1 equal to s = 1; float in [0.0, 1.0]
+    virtual_step_gain: 1.0  # paper (project default differs)
     # Forgetting factor of the command-delay estimate (0.999: ~1 s memory at 1 kHz); float in [0.9, 0.99999]
     command_delay_forgetting: 0.999
     # Control step from which the deformation G is applied (before: q̈^Def = q̈^Des) [steps]; int in [0, inf]

@@ -49,7 +49,10 @@ class RfptController:
        applies the command a fraction f of the interval late sees :math:`\\bar u = f Q_{k-1} +
        (1-f) Q` (f fixed or estimated online, :class:`~rfpt_controller.delay.CommandDelayEstimator`;
        f = 0 is the paper's loop), and ``forecast_horizon_steps = 2`` forecasts
-       :math:`\\hat y_{k+2}` with the candidate held for two intervals;
+       :math:`\\hat y_{k+2}` with the candidate held for two intervals. Each virtual step is
+       relaxed, :math:`D_j = D_{j-1} + r\\,(G(\\ddot q^{Des}_k, D_{j-1}, \\hat y) - D_{j-1})` with
+       :math:`r = g\\,(1 - f)` (``virtual_step_gain`` g, the 1 - f only with
+       ``virtual_steps_scale_with_delay``; r = 1 is the paper's iteration, docs/FORECAST.md);
     5. :math:`Q_k = \\mathrm{sat}(A_m D_s + B_m)` (eq 35); :math:`D_{prev}` is the value consistent
        with the saturated command (anti-windup).
 
@@ -104,6 +107,7 @@ class RfptController:
             self.delay.reset()
         self._steffensen = p['multistep_method'] == 'steffensen'
         self._delay_relax = p['virtual_steps_scale_with_delay']
+        self._virtual_gain = p['virtual_step_gain']
         self._deform_from = p['deformation_start_step']
         self._multi_from = p['multistep_start_step']
         self._pwm_limit = p['pwm_limit']
@@ -285,8 +289,10 @@ class RfptController:
                 # 4. virtual iterations on the forecast response of the identified model
                 theta = rls.theta
                 f = self.delay.fraction
-                # a candidate that acts only for (1 - f) of the next interval: weaker virtual steps
-                relax = 1.0 - f if self._delay_relax else 1.0
+                # r = virtual_step_gain: a forecast blind to the candidate's effect makes each full
+                # virtual step another real-sized correction; a candidate that acts only for (1 - f)
+                # of the next interval moves the response less still: r (1 - f)
+                relax = (1.0 - f if self._delay_relax else 1.0) * self._virtual_gain
                 two_step = self._horizon == 2
                 if two_step:
                     terms = reg.two_step_terms(theta)
@@ -305,7 +311,7 @@ class RfptController:
                         y_hat = forecast_poly(base, coeffs, u_next)
                     self.forecasts[j] = y_hat
                     d_new = deform(qdd_des, d_out, y_hat, k_c, b_c, a_c)
-                    # D_j = D_{j-1} + r (G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}), r = 1 - f (1: the paper's step)
+                    # D_j = D_{j-1} + r (G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}), r = g (1 - f) (1: the paper's step)
                     d_out = d_new if relax == 1.0 else d_out + relax * (d_new - d_out)
                     d[j] = d_out
                 if self._steffensen and iters >= 3:

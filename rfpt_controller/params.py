@@ -64,6 +64,14 @@ CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
       'virtual steps then act like a higher adaptation gain that loses phase margin '
       '(docs/FORECAST.md). f = 0 (lockstep, the paper) leaves the paper\'s iteration unchanged',
       paper=False),
+    P('virtual_step_gain', float, 0.5, '',
+      'Relaxation r of each virtual iteration, D_j = D_{j-1} + r·(G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}) '
+      '(times 1 - f with virtual_steps_scale_with_delay). 1 = the paper\'s full step. The forecast '
+      'hardly sees a candidate\'s effect within its horizon (slope dŷ/dQ ≈ 0.03-0.05 of ~1 rad/s² per '
+      'PWM), so each full virtual step adds nearly the real step\'s correction again: s = 3 acts as a '
+      'triple adaptation gain and starts limit cycles at the velocity reversals of plants with little '
+      'dead zone or stiction. 0.5: the s - 1 = 2 virtual steps of s = 3 weigh together as one real '
+      'step (docs/FORECAST.md). 0 makes s > 1 equal to s = 1', min=0.0, max=1.0, paper=1.0),
     P('command_delay_forgetting', float, 0.999, '',
       'Forgetting factor of the command-delay estimate (0.999: ~1 s memory at 1 kHz)', min=0.9,
       max=0.99999),

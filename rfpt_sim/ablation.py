@@ -7,18 +7,22 @@ on, 40 s, window 25-40 s. Also where the largest s = 1 error sits (|q̇^N| there
 command saturates.
 
 ``python -m rfpt_sim.ablation --variants`` prints the plant-variant table of docs/FORECAST.md: the
-project's defaults, s = 3 against s = 1, on plants nothing was tuned on.
+project's defaults, s = 3 against s = 1, on plants nothing was tuned on. ``--random N --seed S``
+does the same on N plants drawn at random from the plausible box (:data:`RANDOM_BOX`), and ``--set``
+changes controller parameters of both rows (e.g. ``--set virtual_step_gain=1`` for the full steps).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import numpy as np
 
 from rfpt_controller.params import CONTROLLER_PARAMS
+from rfpt_common.paramspec import ParamError
 
-from rfpt_sim.experiment import ExperimentConfig, parallel_map, run_experiment
+from rfpt_sim.experiment import ExperimentConfig, parallel_map, route_overrides, run_experiment
 from rfpt_sim.params import CATALOGUE_PLANT, PLANT_PARAMS
 
 _C = CATALOGUE_PLANT
@@ -88,27 +92,80 @@ VARIANTS = (
 )
 
 
+#: Plausible box of the random plant spread (docs/PLANT.md's ranges): name → (low, high, scale).
+#: The static friction is drawn as a multiple of the Coulomb friction, μ_Ls from [μ_L, high], and
+#: a quarter of the plants get a rigid gear (``backlash_rad`` 0).
+RANDOM_BOX = {
+    'inertia_kg_m2': (0.017, 0.05, 'lin'),
+    'dead_zone_pwm': (15.0, 60.0, 'lin'),
+    'coulomb_friction_nm': (0.2, 0.35, 'lin'),
+    'static_friction_nm': (1.5, 5.0, 'lin'),           # × coulomb_friction_nm
+    'stribeck_velocity_rad_s': (0.03, 0.3, 'log'),
+    'backlash_rad': (0.017, 0.052, 'lin'),              # 1-3°; rigid with probability RIGID_SHARE
+    'gear_stiffness_nm_per_rad': (10.0, 200.0, 'log'),
+    'output_inertia_kg_m2': (3e-4, 3e-3, 'lin'),
+    'load_friction_coefficient': (0.0, 0.5, 'lin'),
+    'load_static_friction_coefficient': (0.0, 2.5, 'lin'),  # from [μ_L, 2.5]
+    'spring_stiffness_n_per_m': (300.0, 1200.0, 'lin'),
+    'supply_voltage_v': (13.0, 16.0, 'lin'),            # headroom: docs/PLANT.md
+}
+RIGID_SHARE = 0.25
+
+
+def random_variants(n: int, seed: int) -> list[tuple[str, dict]]:
+    """``n`` plants drawn from :data:`RANDOM_BOX` with ``numpy.random.default_rng(seed)``.
+
+    Returns ``[(label, plant overrides), ...]``, the labels ``r<seed>.<i>``; the same seed gives the
+    same plants.
+    """
+    rng = np.random.default_rng(seed)
+
+    def draw(name: str) -> float:
+        lo, hi, scale = RANDOM_BOX[name]
+        if scale == 'log':
+            return math.exp(rng.uniform(math.log(lo), math.log(hi)))
+        return float(rng.uniform(lo, hi))
+
+    out = []
+    for i in range(n):
+        tc = draw('coulomb_friction_nm')
+        mu = draw('load_friction_coefficient')
+        over = {'inertia_kg_m2': draw('inertia_kg_m2'), 'dead_zone_pwm': float(round(draw('dead_zone_pwm'))),
+                'coulomb_friction_nm': tc, 'static_friction_nm': tc * draw('static_friction_nm'),
+                'stribeck_velocity_rad_s': draw('stribeck_velocity_rad_s'),
+                'backlash_rad': 0.0 if rng.uniform() < RIGID_SHARE else draw('backlash_rad'),
+                'gear_stiffness_nm_per_rad': draw('gear_stiffness_nm_per_rad'),
+                'output_inertia_kg_m2': draw('output_inertia_kg_m2'),
+                'load_friction_coefficient': mu,
+                'load_static_friction_coefficient': float(rng.uniform(mu, RANDOM_BOX['load_static_friction_coefficient'][1])),
+                'spring_stiffness_n_per_m': draw('spring_stiffness_n_per_m'),
+                'supply_voltage_v': draw('supply_voltage_v')}
+        out.append((f'r{seed}.{i}', over))
+    return out
+
+
 def _variant_job(args: tuple) -> dict:
-    label, over, spring, steps = args
-    ctrl = CONTROLLER_PARAMS.validate({'steps': steps})
+    label, over, spring, steps, ctrl_over = args
+    ctrl = CONTROLLER_PARAMS.validate(dict(ctrl_over, steps=steps))
     res = run_experiment(ExperimentConfig(controller=ctrl, plant=PLANT_PARAMS.validate(dict(over, spring_enabled=spring))),
                          keep_series=False)
     return {'label': label, 'spring': spring, 'steps': steps, 'e_max': res['e_max'], 'mu_e': res['mu_e']}
 
 
-def run_variants(processes: int | None = None) -> list[dict]:
-    """Every variant × spring off/on × s ∈ {1, 3} with the project's defaults."""
-    jobs = [(label, over, spring, steps) for label, over in VARIANTS for spring in (False, True) for steps in (1, 3)]
+def run_variants(processes: int | None = None, variants=VARIANTS, controller: dict | None = None) -> list[dict]:
+    """Every variant × spring off/on × s ∈ {1, 3} with the project's defaults (and ``controller``)."""
+    jobs = [(label, over, spring, steps, dict(controller or {})) for label, over in variants
+            for spring in (False, True) for steps in (1, 3)]
     return parallel_map(_variant_job, jobs, processes)
 
 
-def format_variants(rows: list[dict]) -> str:
+def format_variants(rows: list[dict], variants=VARIANTS) -> str:
     """s = 3 / s = 1 ratios per variant; pass = e_max ≤ 0.85× and μe ≤ 1.2×."""
     by = {(r['label'], r['spring'], r['steps']): r for r in rows}
     out = ['| variant | spring | s=1 e_max / μe [mrad] | s=3 e_max / μe [mrad] | e_max s3/s1 | μe s3/s1 | pass |',
            '|---|---|---|---|---|---|---|']
     passed = total = 0
-    for label, _ in VARIANTS:
+    for label, _ in variants:
         for spring in (False, True):
             a, b = by[(label, spring, 1)], by[(label, spring, 3)]
             re, rm = b['e_max'] / a['e_max'], b['mu_e'] / a['mu_e']
@@ -126,12 +183,31 @@ def main(args=None) -> int:
     ap = argparse.ArgumentParser(prog='python -m rfpt_sim.ablation', description=__doc__.splitlines()[0])
     ap.add_argument('--processes', type=int, default=None, help='worker processes (default: CPUs)')
     ap.add_argument('--variants', action='store_true', help='the plant-variant table of docs/FORECAST.md instead')
+    ap.add_argument('--random', type=int, metavar='N', help='the variant table on N random plants of RANDOM_BOX')
+    ap.add_argument('--seed', type=int, default=1, help='seed of --random (default 1)')
+    ap.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
+                    help='controller parameter for the variant tables (both rows); repeatable')
     ns = ap.parse_args(args)
     if ns.processes is not None and ns.processes < 1:
         print('rfpt_sim.ablation: error: --processes must be >= 1', file=sys.stderr)
         return 2
-    if ns.variants:
-        print(format_variants(run_variants(ns.processes)), end='')
+    if ns.random is not None and not 1 <= ns.random <= 1000:
+        print('rfpt_sim.ablation: error: --random must be in [1, 1000]', file=sys.stderr)
+        return 2
+    ctrl: dict = {}
+    try:
+        sets = dict(item.split('=', 1) if '=' in item else (item, None) for item in ns.set)
+        bad = [k for k, v in sets.items() if v is None or k not in CONTROLLER_PARAMS]
+        if bad:
+            raise ParamError(bad[0], 'expected NAME=VALUE with a controller parameter')
+        route_overrides(sets, ctrl, {}, source='--set', ignore_unknown=False)
+        CONTROLLER_PARAMS.validate(ctrl)
+    except ParamError as exc:
+        print(f'rfpt_sim.ablation: error: {exc}', file=sys.stderr)
+        return 2
+    if ns.variants or ns.random is not None or ctrl:
+        variants = VARIANTS if ns.random is None else random_variants(ns.random, ns.seed)
+        print(format_variants(run_variants(ns.processes, variants, ctrl), variants), end='')
     else:
         print(format_markdown(run_ablation(ns.processes)), end='')
     return 0

@@ -103,19 +103,21 @@ def test_estimated_fraction_matches_the_plant_latency():
 
 def test_two_step_horizon_handles_a_whole_period_of_latency():
     # a plant that applies commands a whole period late (f = 1), edge-velocity model, full virtual steps
-    one = _run(1e-3, forecast_horizon_steps=1, virtual_steps_scale_with_delay=False)
-    two = _run(1e-3, virtual_steps_scale_with_delay=False)
-    # measured (20 s, s = 3, no spring, mrad): one-step 15.83 / 1.40, two-step 8.95 / 0.63 (lockstep 3.78)
+    one = _run(1e-3, forecast_horizon_steps=1, virtual_steps_scale_with_delay=False, virtual_step_gain=1.0)
+    two = _run(1e-3, virtual_steps_scale_with_delay=False, virtual_step_gain=1.0)
+    # measured (20 s, s = 3, no spring, full virtual steps, mrad): one-step 15.83 / 1.40, two-step 8.95 /
+    # 0.63 (lockstep 3.78)
     assert two['e_max'] < 0.7 * one['e_max']
     assert two['mu_e'] < 0.6 * one['mu_e']
 
 
 def test_virtual_steps_relaxed_by_the_delay_keep_s3_ahead_of_s1():
-    # 0.6 ms latency, 40 s, no spring (mrad): full virtual steps 6.29 / 0.527 fall behind s = 1 5.70 /
-    # 0.419; relaxed by 1 - f, 4.36 / 0.423 (docs/FORECAST.md); in lockstep the relaxation changes nothing
+    # 0.6 ms latency, 40 s, no spring, virtual_step_gain 1 (mrad): full virtual steps 6.29 / 0.527 fall
+    # behind s = 1 5.70 / 0.419; relaxed by 1 - f, 4.36 / 0.423 (docs/FORECAST.md); in lockstep the
+    # relaxation changes nothing
     s1 = _run(6e-4, seconds=40.0, steps=1)
-    full = _run(6e-4, seconds=40.0, virtual_steps_scale_with_delay=False)
-    relaxed = _run(6e-4, seconds=40.0)
+    full = _run(6e-4, seconds=40.0, virtual_steps_scale_with_delay=False, virtual_step_gain=1.0)
+    relaxed = _run(6e-4, seconds=40.0, virtual_step_gain=1.0)
     assert full['e_max'] > s1['e_max'] > relaxed['e_max']
     assert relaxed['mu_e'] < full['mu_e']
     assert _run(0.0)['e_max'] == _run(0.0, virtual_steps_scale_with_delay=False)['e_max']

@@ -70,3 +70,34 @@ def test_model_signal_is_published_and_read_only():
     with pytest.raises(ParamError, match='model_signal'):
         c.set_params({'model_signal': 'filtered_position'})
     assert CONTROLLER_PARAMS['model_signal'].paper == 'filtered_position'
+
+
+@pytest.mark.parametrize('gain', [1.0, 0.5, 0.2])
+def test_each_virtual_step_is_relaxed_by_the_virtual_step_gain(gain):
+    # D_j = D_{j-1} + g (G(q̈^Des, D_{j-1}, ŷ_j) - D_{j-1}), checked on the stored iterates of a real run
+    from rfpt_controller.deformation import deform
+    c = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0, 'virtual_step_gain': gain})
+    p = GearMotorPlant({'spring_enabled': True})
+    p_ = c.params
+    checked = 0
+    for k in range(400):
+        p.step(c.step(k * 1e-3, p.measured_position_rad(), p.applied_pwm, p.edge_velocity_rad_s()))
+        if k >= 300:
+            d, y = c.deformed, c.forecasts
+            for j in (1, 2):
+                g = deform(c.qdd_des, d[j - 1], y[j], p_['k_c'], p_['b_c'], p_['a_c'])
+                assert d[j] == pytest.approx(d[j - 1] + gain * (g - d[j - 1]), rel=1e-12, abs=1e-9)
+                checked += abs(g - d[j - 1]) > 1e-3
+    assert checked > 100      # the steps were not trivially zero
+
+
+def test_zero_virtual_step_gain_makes_s3_equal_s1_and_the_paper_keeps_full_steps():
+    _, s1 = closed_loop(0.5, steps=1)
+    _, s3 = closed_loop(0.5, steps=3, virtual_step_gain=0.0)
+    _, full = closed_loop(0.5, steps=3, virtual_step_gain=1.0)
+    assert np.array_equal(s1, s3)
+    assert not np.array_equal(s1, full)
+    assert CONTROLLER_PARAMS.paper_values()['virtual_step_gain'] == 1.0
+    c = RfptController()
+    c.set_params({'virtual_step_gain': 0.25})   # runtime-tunable
+    assert c._virtual_gain == 0.25
