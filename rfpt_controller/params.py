@@ -132,11 +132,12 @@ CONTROLLER_NODE_PARAMS = ParamTable('Controller node wiring (rfpt_controller.con
 #: In-range structural choices measured to diverge on the nominal plant (DESIGN.md §3), with the
 #: measurement. Measured 2026-12-15 (plant calibrated on the paper's s = 1 rows) with
 #: ``rfpt-experiment --set hammerstein_n=N [--spring] [--params-file config/paper.yaml]`` (s = 3,
-#: 40 s, window 25-40 s); nominal n = 2: e_max 0.0038 / 0.0062 rad (project defaults).
+#: 40 s, window 25-40 s); nominal n = 2: e_max 0.0035 / 0.0050 rad (project defaults; re-measured
+#: with virtual_step_gain 0.5, the paper.yaml figures are unchanged by it).
 KNOWN_DIVERGENT = {
-    ('hammerstein_n', 3): 'e_max 0.066 rad without the spring and 11.6 rad with it (project defaults), '
+    ('hammerstein_n', 3): 'e_max 2.2 rad without the spring and 7.7 rad with it (project defaults), '
                           '6.9 / 108 rad with config/paper.yaml',
-    ('hammerstein_n', 4): 'e_max 58.4 rad without the spring and 0.84 rad with it (project defaults), '
+    ('hammerstein_n', 4): 'e_max 0.87 rad without the spring and 1.3 rad with it (project defaults), '
                           '0.85 / 105 rad with config/paper.yaml',
 }
 

@@ -126,3 +126,19 @@ def test_table_console_script():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert 'paper e_max' in proc.stdout and proc.stdout.count('\n') >= 7
+
+
+def test_random_plant_spread_is_seeded_and_inside_the_plausible_box():
+    from rfpt_sim.ablation import RANDOM_BOX, main as ablation_main, random_variants
+    a, b = random_variants(6, 7), random_variants(6, 7)
+    assert a == b and a != random_variants(6, 8)
+    assert [label for label, _ in a] == [f'r7.{i}' for i in range(6)]
+    for _, over in a:
+        for spring in (False, True):
+            PLANT_PARAMS.validate(dict(over, spring_enabled=spring))   # raises on a bad draw
+        for name in ('inertia_kg_m2', 'dead_zone_pwm', 'gear_stiffness_nm_per_rad', 'spring_stiffness_n_per_m'):
+            lo, hi, _ = RANDOM_BOX[name]
+            assert lo - 0.5 <= over[name] <= hi + 0.5 if name == 'dead_zone_pwm' else lo <= over[name] <= hi
+        assert 1.5 <= over['static_friction_nm'] / over['coulomb_friction_nm'] <= 5.0
+    assert ablation_main(['--set', 'no_such_param=1']) == 2
+    assert ablation_main(['--random', '0']) == 2
