@@ -51,8 +51,9 @@ class RfptController:
        f = 0 is the paper's loop), and ``forecast_horizon_steps = 2`` forecasts
        :math:`\\hat y_{k+2}` with the candidate held for two intervals. Each virtual step is
        relaxed, :math:`D_j = D_{j-1} + r\\,(G(\\ddot q^{Des}_k, D_{j-1}, \\hat y) - D_{j-1})` with
-       :math:`r = g\\,(1 - f)` (``virtual_step_gain`` g, the 1 - f only with
-       ``virtual_steps_scale_with_delay``; r = 1 is the paper's iteration, docs/FORECAST.md);
+       :math:`r = g\\,(1 - f/h)` (``virtual_step_gain`` g; h = ``forecast_horizon_steps``, the
+       1 - f/h only with ``virtual_steps_scale_with_delay``; r = 1 is the paper's iteration,
+       docs/FORECAST.md);
     5. :math:`Q_k = \\mathrm{sat}(A_m D_s + B_m)` (eq 35); :math:`D_{prev}` is the value consistent
        with the saturated command (anti-windup).
 
@@ -290,9 +291,9 @@ class RfptController:
                 theta = rls.theta
                 f = self.delay.fraction
                 # r = virtual_step_gain: a forecast blind to the candidate's effect makes each full
-                # virtual step another real-sized correction; a candidate that acts only for (1 - f)
-                # of the next interval moves the response less still: r (1 - f)
-                relax = (1.0 - f if self._delay_relax else 1.0) * self._virtual_gain
+                # virtual step another real-sized correction; a candidate that acts only for
+                # h - f of the h forecast intervals moves the response less still: r (1 - f/h)
+                relax = (1.0 - f / self._horizon if self._delay_relax else 1.0) * self._virtual_gain
                 two_step = self._horizon == 2
                 if two_step:
                     terms = reg.two_step_terms(theta)
@@ -311,7 +312,7 @@ class RfptController:
                         y_hat = forecast_poly(base, coeffs, u_next)
                     self.forecasts[j] = y_hat
                     d_new = deform(qdd_des, d_out, y_hat, k_c, b_c, a_c)
-                    # D_j = D_{j-1} + r (G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}), r = g (1 - f) (1: the paper's step)
+                    # D_j = D_{j-1} + r (G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}), r = g (1 - f/h) (1: the paper's step)
                     d_out = d_new if relax == 1.0 else d_out + relax * (d_new - d_out)
                     d[j] = d_out
                 if self._steffensen and iters >= 3:

@@ -59,14 +59,15 @@ CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
       'Estimate command_delay_fraction online from the applied PWM the plant echoes '
       '(exactly 0 while the echo equals the command up to integer rounding, as in lockstep)', paper=False),
     P('virtual_steps_scale_with_delay', bool, True, '',
-      'Relax each virtual iteration by 1 - f (f = command_delay_fraction, estimated or fixed): a '
-      'candidate that acts only for part of the next interval moves the response less, and full '
-      'virtual steps then act like a higher adaptation gain that loses phase margin '
-      '(docs/FORECAST.md). f = 0 (lockstep, the paper) leaves the paper\'s iteration unchanged',
+      'Relax each virtual iteration by 1 - f/h (f = command_delay_fraction, estimated or fixed; h = '
+      'forecast_horizon_steps): the candidate acts only for h - f of the h intervals the forecast spans, '
+      'so it moves the response less, and full virtual steps then act like a higher adaptation gain '
+      'that loses phase margin (docs/FORECAST.md; the one-step rule 1 - f also for h = 2 lost s = 3\'s '
+      'advantage at 1 ms of latency). f = 0 (lockstep, the paper) leaves the paper\'s iteration unchanged',
       paper=False),
     P('virtual_step_gain', float, 0.5, '',
       'Relaxation r of each virtual iteration, D_j = D_{j-1} + r·(G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}) '
-      '(times 1 - f with virtual_steps_scale_with_delay). 1 = the paper\'s full step. The forecast '
+      '(times 1 - f/h with virtual_steps_scale_with_delay). 1 = the paper\'s full step. The forecast '
       'hardly sees a candidate\'s effect within its horizon (slope dŷ/dQ ≈ 0.03-0.05 of ~1 rad/s² per '
       'PWM), so each full virtual step adds nearly the real step\'s correction again: s = 3 acts as a '
       'triple adaptation gain and starts limit cycles at the velocity reversals of plants with little '

@@ -112,14 +112,16 @@ def test_two_step_horizon_handles_a_whole_period_of_latency():
 
 
 def test_virtual_steps_relaxed_by_the_delay_keep_s3_ahead_of_s1():
-    # 0.6 ms latency, 40 s, no spring, virtual_step_gain 1 (mrad): full virtual steps 6.29 / 0.527 fall
-    # behind s = 1 5.70 / 0.419; relaxed by 1 - f, 4.36 / 0.423 (docs/FORECAST.md); in lockstep the
-    # relaxation changes nothing
+    # 0.6 ms latency, 40 s, no spring (mrad, docs/FORECAST.md): full virtual steps (r = 1, no relaxation)
+    # 6.29 / 0.527 fall behind s = 1 5.70 / 0.419; r = 1 relaxed by 1 - f/2, 5.56 / 0.475; the defaults
+    # (r = 0.5, 1 - f/2) 4.26 / 0.419. In lockstep the relaxation changes nothing
     s1 = _run(6e-4, seconds=40.0, steps=1)
     full = _run(6e-4, seconds=40.0, virtual_steps_scale_with_delay=False, virtual_step_gain=1.0)
     relaxed = _run(6e-4, seconds=40.0, virtual_step_gain=1.0)
-    assert full['e_max'] > s1['e_max'] > relaxed['e_max']
-    assert relaxed['mu_e'] < full['mu_e']
+    default = _run(6e-4, seconds=40.0)
+    assert full['e_max'] > s1['e_max']
+    assert relaxed['e_max'] < full['e_max'] and relaxed['mu_e'] < full['mu_e']
+    assert default['e_max'] < 0.85 * s1['e_max'] and default['mu_e'] < 1.1 * s1['mu_e']
     assert _run(0.0)['e_max'] == _run(0.0, virtual_steps_scale_with_delay=False)['e_max']
 
 

@@ -72,11 +72,16 @@ def test_model_signal_is_published_and_read_only():
     assert CONTROLLER_PARAMS['model_signal'].paper == 'filtered_position'
 
 
-@pytest.mark.parametrize('gain', [1.0, 0.5, 0.2])
-def test_each_virtual_step_is_relaxed_by_the_virtual_step_gain(gain):
-    # D_j = D_{j-1} + g (G(q̈^Des, D_{j-1}, ŷ_j) - D_{j-1}), checked on the stored iterates of a real run
+@pytest.mark.parametrize('gain, f, horizon', [(1.0, 0.0, 2), (0.5, 0.0, 2), (0.2, 0.0, 1), (0.5, 0.6, 2),
+                                              (0.5, 0.6, 1), (1.0, 0.3, 2)])
+def test_each_virtual_step_is_relaxed_by_the_virtual_step_gain(gain, f, horizon):
+    # D_j = D_{j-1} + g (1 - f/h) (G(q̈^Des, D_{j-1}, ŷ_j) - D_{j-1}), checked on the stored iterates of
+    # a real run (f fixed: the candidate acts for h - f of the h intervals the forecast spans)
     from rfpt_controller.deformation import deform
-    c = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0, 'virtual_step_gain': gain})
+    c = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0, 'virtual_step_gain': gain,
+                        'command_delay_estimate': False, 'command_delay_fraction': f,
+                        'forecast_horizon_steps': horizon})
+    gain = gain * (1.0 - f / horizon)
     p = GearMotorPlant({'spring_enabled': True})
     p_ = c.params
     checked = 0
