@@ -59,11 +59,20 @@ CONTROLLER_PARAMS = ParamTable('RFPT controller (rfpt_controller)', [
       'Estimate command_delay_fraction online from the applied PWM the plant echoes '
       '(exactly 0 while the echo equals the command up to integer rounding, as in lockstep)', paper=False),
     P('virtual_steps_scale_with_delay', bool, True, '',
-      'Relax each virtual iteration by 1 - f (f = command_delay_fraction, estimated or fixed): a '
-      'candidate that acts only for part of the next interval moves the response less, and full '
-      'virtual steps then act like a higher adaptation gain that loses phase margin '
-      '(docs/FORECAST.md). f = 0 (lockstep, the paper) leaves the paper\'s iteration unchanged',
+      'Relax each virtual iteration by 1 - f/h (f = command_delay_fraction, estimated or fixed; h = '
+      'forecast_horizon_steps): the candidate acts only for h - f of the h intervals the forecast spans, '
+      'so it moves the response less, and full virtual steps then act like a higher adaptation gain '
+      'that loses phase margin (docs/FORECAST.md; the one-step rule 1 - f also for h = 2 lost s = 3\'s '
+      'advantage at 1 ms of latency). f = 0 (lockstep, the paper) leaves the paper\'s iteration unchanged',
       paper=False),
+    P('virtual_step_gain', float, 0.5, '',
+      'Relaxation r of each virtual iteration, D_j = D_{j-1} + r·(G(q̈^Des, D_{j-1}, ŷ) - D_{j-1}) '
+      '(times 1 - f/h with virtual_steps_scale_with_delay). 1 = the paper\'s full step. The forecast '
+      'hardly sees a candidate\'s effect within its horizon (slope dŷ/dQ ≈ 0.03-0.05 of ~1 rad/s² per '
+      'PWM), so each full virtual step adds nearly the real step\'s correction again: s = 3 acts as a '
+      'triple adaptation gain and starts limit cycles at the velocity reversals of plants with little '
+      'dead zone or stiction. 0.5: the s - 1 = 2 virtual steps of s = 3 weigh together as one real '
+      'step (docs/FORECAST.md). 0 makes s > 1 equal to s = 1', min=0.0, max=1.0, paper=1.0),
     P('command_delay_forgetting', float, 0.999, '',
       'Forgetting factor of the command-delay estimate (0.999: ~1 s memory at 1 kHz)', min=0.9,
       max=0.99999),
@@ -124,11 +133,12 @@ CONTROLLER_NODE_PARAMS = ParamTable('Controller node wiring (rfpt_controller.con
 #: In-range structural choices measured to diverge on the nominal plant (DESIGN.md §3), with the
 #: measurement. Measured 2026-12-15 (plant calibrated on the paper's s = 1 rows) with
 #: ``rfpt-experiment --set hammerstein_n=N [--spring] [--params-file config/paper.yaml]`` (s = 3,
-#: 40 s, window 25-40 s); nominal n = 2: e_max 0.0038 / 0.0062 rad (project defaults).
+#: 40 s, window 25-40 s); nominal n = 2: e_max 0.0035 / 0.0050 rad (project defaults; re-measured
+#: with virtual_step_gain 0.5, the paper.yaml figures are unchanged by it).
 KNOWN_DIVERGENT = {
-    ('hammerstein_n', 3): 'e_max 0.066 rad without the spring and 11.6 rad with it (project defaults), '
+    ('hammerstein_n', 3): 'e_max 2.2 rad without the spring and 7.7 rad with it (project defaults), '
                           '6.9 / 108 rad with config/paper.yaml',
-    ('hammerstein_n', 4): 'e_max 58.4 rad without the spring and 0.84 rad with it (project defaults), '
+    ('hammerstein_n', 4): 'e_max 0.87 rad without the spring and 1.3 rad with it (project defaults), '
                           '0.85 / 105 rad with config/paper.yaml',
 }
 
