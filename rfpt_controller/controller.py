@@ -9,6 +9,7 @@ import math
 from typing import Any, Mapping
 
 
+from rfpt_common.contract import LABEL_DELAY_FRACTION, LABEL_ERROR, LABEL_QD_S, LABEL_QDD_MODEL, LABEL_QDD_S
 from rfpt_controller.deformation import deform
 from rfpt_controller.delay import CommandDelayEstimator
 from rfpt_controller.estimator import BackwardDifferenceEstimator, VelocityDifferenceAcceleration, tustin_lowpass_coefficients
@@ -150,7 +151,7 @@ class RfptController:
         self.model_fallbacks = 0   # steps whose model signal fell back to q̈^S (no velocity measured)
         self.y_model = 0.0
         self.delay.reset()
-        self._q_prev = 0.0      # Q_{k-2} at the next step
+        self._pwm_km2_next = 0.0  # Q_{k-2} at the next step
         self._run_len = 0       # consecutive steps without lost samples (delay estimate needs 2)
         self._q0 = q0_rad
         self._started = False
@@ -210,8 +211,8 @@ class RfptController:
         ``max_abs_acceleration_rad_s2``.
         """
         # Q_{k-2}, Q_{k-1}: every call returns a command (0 when rejected), which the plant applies
-        q_km2, q_km1 = self._q_prev, self.command_pwm
-        self._q_prev = q_km1
+        pwm_km2, pwm_km1 = self._pwm_km2_next, self.command_pwm
+        self._pwm_km2_next = pwm_km1
         if not (math.isfinite(q_rad) and math.isfinite(applied_pwm) and math.isfinite(t_s)
                 and abs(q_rad) <= self._q_max and abs(applied_pwm) <= 1e4):
             self._run_len = 0
@@ -242,7 +243,7 @@ class RfptController:
         self._run_len += 1
         if self._delay_estimate and self._run_len > 2:
             # the echo of the last interval against the commands that were sent
-            self.delay.update(q_km2, q_km1, applied_pwm)
+            self.delay.update(pwm_km2, pwm_km1, applied_pwm)
         est = self.estimator
         before = est.snapshot()
         qd_s, qdd_s = est.update(q_rad)
@@ -302,12 +303,12 @@ class RfptController:
                     coeffs = reg.input_coefficients(theta)
                     f = ONE_STEP_MAX_DELAY if f > ONE_STEP_MAX_DELAY else f
                 for j in range(1, iters):
-                    q_try = a_m * d_out + b_m
-                    q_try = lim if q_try > lim else (-lim if q_try < -lim else q_try)
+                    pwm_try = a_m * d_out + b_m
+                    pwm_try = lim if pwm_try > lim else (-lim if pwm_try < -lim else pwm_try)
                     # the next interval sees Q_{k-1} until the new command lands: ū = f Q_{k-1} + (1-f) Q
-                    u_next = q_try if f == 0.0 else f * q_km1 + (1.0 - f) * q_try
+                    u_next = pwm_try if f == 0.0 else f * pwm_km1 + (1.0 - f) * pwm_try
                     if two_step:
-                        y_hat = forecast_two_step(terms, u_next, q_try)
+                        y_hat = forecast_two_step(terms, u_next, pwm_try)
                     else:
                         y_hat = forecast_poly(base, coeffs, u_next)
                     self.forecasts[j] = y_hat
@@ -318,16 +319,16 @@ class RfptController:
                 if self._steffensen and iters >= 3:
                     d_out = _aitken(d[iters - 3], d[iters - 2], d[iters - 1])
         # 5. eq 35 and saturation; D_prev consistent with what is applied (anti-windup)
-        q_cmd = a_m * d_out + b_m
-        q_cmd = lim if q_cmd > lim else (-lim if q_cmd < -lim else q_cmd)
-        self.d_prev = (q_cmd - b_m) / a_m
+        pwm_cmd = a_m * d_out + b_m
+        pwm_cmd = lim if pwm_cmd > lim else (-lim if pwm_cmd < -lim else pwm_cmd)
+        self.d_prev = (pwm_cmd - b_m) / a_m
         self.iterations = iters
         self.q_n, self.qd_n, self.qdd_n = q_n, qd_n, qdd_n
         self.e_rad, self.e_dot_rad_s, self.qdd_des = e, e_dot, qdd_des
-        self.command_pwm = q_cmd
+        self.command_pwm = pwm_cmd
         self.status = STATUS_OK
         self.k = k + 1
-        return q_cmd
+        return pwm_cmd
 
     def _fill_gap(self, missing: int, q_rad: float, applied_pwm: float, t_s: float,
                   velocity_rad_s: float = math.nan) -> None:
@@ -395,9 +396,9 @@ class RfptController:
         forecast uses at most :data:`ONE_STEP_MAX_DELAY` of it).
         """
         s = MAX_STEPS if self._steps < 3 else self._steps
-        labels = ['e_rad', 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', 'qd_S_rad_s', 'qdd_S_rad_s2',
-                  'qd_R_rad_s', 'qdd_R_rad_s2', 'qdd_model_rad_s2', 'command_pwm', 'iterations', 'trace_P', 'rls_error_rad_s2',
-                  'command_delay_fraction']
+        labels = [LABEL_ERROR, 'e_int_rad_s', 'e_dot_rad_s', 'qdd_des_rad_s2', LABEL_QD_S, LABEL_QDD_S,
+                  'qd_R_rad_s', 'qdd_R_rad_s2', LABEL_QDD_MODEL, 'command_pwm', 'iterations', 'trace_P',
+                  'rls_error_rad_s2', LABEL_DELAY_FRACTION]
         labels += [f'D_{j + 1}' for j in range(s)]
         labels += [f'y_hat_{j + 1}_rad_s2' for j in range(1, s)]
         labels += [f'theta_{i}' for i in range(self.regressor.size)]
