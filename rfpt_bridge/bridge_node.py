@@ -256,7 +256,7 @@ class BridgeNode(LifecycleNode):
         self.publish_latency.add(done_ns - arrival_ns)
         if self.trace.enabled:
             off = self._mono_to_wall_ns
-            self.trace.add('tlm', stamp_ns, tlm.t_us, arrival_ns + off, done_ns + off)
+            self.trace.add('tlm', ros_stamp_ns, tlm.t_us, arrival_ns + off, done_ns + off)
 
     def _ros_stamp_ns(self, mcu_stamp_ns: int) -> int:
         """MCU-relative stamp → ROS time: the ROS clock at the first frame (whole ticks) + MCU time."""

@@ -264,7 +264,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     summary_file = os.path.join(tmp, 'sim-summary.json')
     params = os.path.join(tmp, 'params.yaml')
     with open(params, 'w', encoding='utf-8') as fh:
-        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1, tmp if trace else None))
+        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1, logs if trace else None))
     py = sys.executable
     bench = bench_ros_args(namespace)
     # lockstep: the sim publishes the clock; its consumers follow it (the sim itself does not)
@@ -313,7 +313,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                                    env=env, stdout=sim_log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent)
         else:
             sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
-                                     bench, trace)
+                                     bench, logs if trace else '')
             bridge_lifecycle = LifecycleClient(collector.node, 'bridge')
             # the managed bridge: configure (open the port), and once the controller answers its joint
             # states, activate (ARM): the MCU watchdog (100 ms without a command) cannot trip before
@@ -415,14 +415,14 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     if trace and plant == 'sim' and mode == 'realtime':
         from rfpt_common.looptrace import loop_breakdown
 
-        with np.load(os.path.join(tmp, 'sim-trace.npz')) as ps, np.load(os.path.join(tmp, 'controller-trace.npz')) as cs:
+        with np.load(os.path.join(logs, 'sim-trace.npz')) as ps, np.load(os.path.join(logs, 'controller-trace.npz')) as cs:
             out['latency_breakdown_us'] = loop_breakdown(dict(ps), dict(cs))
     elif trace and plant == 'emulator':
         from rfpt_common.looptrace import bridge_breakdown
 
-        with np.load(os.path.join(tmp, 'board-trace.npz')) as gs, \
-                np.load(os.path.join(tmp, 'bridge-trace.npz')) as bs, \
-                np.load(os.path.join(tmp, 'controller-trace.npz')) as cs:
+        with np.load(os.path.join(logs, 'board-trace.npz')) as gs, \
+                np.load(os.path.join(logs, 'bridge-trace.npz')) as bs, \
+                np.load(os.path.join(logs, 'controller-trace.npz')) as cs:
             out['latency_breakdown_us'] = bridge_breakdown(dict(gs), dict(bs), dict(cs))
     if record:
         if rec.returncode != 0 or not os.path.exists(rec_summary_file):
@@ -435,8 +435,11 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     return out
 
 
-def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace=False):
-    """Emulated board (optional) and serial bridge processes in place of the simulator node."""
+def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace_dir=''):
+    """Emulated board (optional) and serial bridge processes in place of the simulator node.
+
+    ``trace_dir``: where the board and the bridge write their loop traces (``''``: no trace).
+    """
     from rfpt_bridge.processes import start_bridge_process, start_emulator_process
 
     emu = None
@@ -444,8 +447,8 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
         port = os.path.join(tmp, 'rfpt-tty')
         overrides = {k: v for k, v in cfg.plant.items() if v != PLANT_PARAMS[k].default}
         extra = ['--summary-file', board_summary_file]
-        if trace:
-            extra += ['--trace-file', os.path.join(tmp, 'board-trace.npz')]
+        if trace_dir:
+            extra += ['--trace-file', os.path.join(trace_dir, 'board-trace.npz')]
         try:
             emu = start_emulator_process(overrides, port, extra, env=env, stdout=log, stderr=subprocess.STDOUT,
                                          preexec_fn=die_with_parent)
@@ -455,8 +458,8 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
     params = {'configure_on_start': False, 'summary_file': link_summary_file,
               'initial_position_rad': cfg.plant['initial_position_rad'],
               'counts_per_rev': cfg.plant['encoder_counts_per_rev']}
-    if trace:
-        params['loop_trace_file'] = os.path.join(tmp, 'bridge-trace.npz')
+    if trace_dir:
+        params['loop_trace_file'] = os.path.join(trace_dir, 'bridge-trace.npz')
     bridge = start_bridge_process(port, params, extra_args=bench, env=env, stdout=log, stderr=subprocess.STDOUT,
                                   preexec_fn=die_with_parent)
     return bridge, emu
@@ -562,7 +565,7 @@ def main(args=None) -> int:
                     help='run the bench under this ROS namespace (e.g. /b1): benches in different namespaces '
                          'share a domain without mixing')
     ap.add_argument('--no-progress', action='store_true', help='no progress line on stderr')
-    ap.add_argument('--log-dir', help='where node logs go (default: a temp dir)')
+    ap.add_argument('--log-dir', help='where node logs (and the --trace files) go (default: a temp dir)')
     ap.add_argument('--plant', choices=('sim', 'emulator', 'serial'), default='sim',
                     help='sim: simulator node (default); emulator: firmware core on a pseudo-terminal behind the '
                          'serial bridge; serial: the real Teensy on --port (both realtime only)')
