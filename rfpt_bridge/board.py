@@ -11,11 +11,14 @@ replaying 100+ missed ticks in a burst would trip the firmware watchdog on an ar
 1. between ticks the thread waits in ``select`` on the pseudo-terminal: bytes the host writes are
    read as they arrive, pass the host→MCU fault injection and are fed to the firmware
    (``feed_rx``) with its clock set to the arrival (emulated µs since the last tick, measured on
-   the monotonic clock from the moment that tick ran, clipped to the interval). A CMD drives the
-   PWM on arrival (PROTOCOL §6); the emulator records each change of the output in the interval.
-   Measuring from when the tick *ran* rather than when it was due keeps the emulator's own
-   wake-up lag (docs/TIMING.md, "The serial path") out of the command delay: a Teensy's tick
-   interrupt is on time, and its telemetry leaves at once;
+   the monotonic clock from the moment that tick's telemetry was written to the pseudo-terminal,
+   clipped to the interval). A CMD drives the PWM on arrival (PROTOCOL §6); the emulator records
+   each change of the output in the interval. Measuring from the write rather than from when the
+   tick was due keeps the emulator's own work out of the command delay — its wake-up lag and the
+   plant integration and firmware tick before the write (docs/TIMING.md, "The serial path"): a
+   Teensy's tick interrupt is on time, takes a few µs, and ``loop()``
+   sends its telemetry at once (``Serial.send_now``). What the emulator cannot model either way is
+   the USB bus transfer of a real board (the pseudo-terminal hop stands in for it);
 2. at the tick's due time: the plant integrates the interval that just ended with the PWM as it
    was driven (:meth:`GearMotorPlant.step_switching` at the change; bytes that came while the
    thread was late count as arriving at the interval's end);
@@ -164,6 +167,8 @@ class BoardEmulator:
         self._mono_to_wall_ns = time.time_ns() - time.monotonic_ns()
         self._due_wall_ns = 0
         self._ran_wall_ns = 0
+        #: monotonic time the running interval began: when the last tick's bytes were written
+        self.interval_start_ns = 0
 
     def _wall_ns(self) -> int:
         return time.time_ns()
@@ -229,8 +234,11 @@ class BoardEmulator:
         self.fw.set_host_connected(host)
         return host
 
-    def _feed_at(self, rx: bytes, offset_us: int) -> None:
-        """Feed bytes to the firmware at ``offset_us`` into the running interval; record output changes."""
+    def _feed_at(self, rx: bytes, offset_us: int, arrival_ns: int) -> None:
+        """Feed bytes to the firmware at ``offset_us`` into the running interval; record output changes.
+
+        ``arrival_ns``: monotonic time the bytes were seen (the loop trace).
+        """
         fw = self.fw
         self.counters['rx_feeds'] += 1
         fw.set_time((self._t_us_prev + offset_us) & 0xFFFFFFFF)
@@ -238,7 +246,7 @@ class BoardEmulator:
         pwm = fw.pwm_applied()
         seg = self._segments
         if self.trace is not None:
-            self.trace.add('rx', self._wall_ns(), offset_us)
+            self.trace.add('rx', arrival_ns + self._mono_to_wall_ns, offset_us)
         if pwm != seg[-1][1]:
             if seg[-1][0] == offset_us:
                 seg[-1] = (offset_us, pwm)
@@ -281,7 +289,7 @@ class BoardEmulator:
             rx = b''
         rx += self._delay_rx.pop_due(now_ns)
         if rx:
-            self._feed_at(rx, offset_us)
+            self._feed_at(rx, offset_us, now_ns)
         return n
 
     def _step_plant(self) -> None:
@@ -350,8 +358,11 @@ class BoardEmulator:
             tx = b''
         tx += self._delay_tx.pop_due(now_ns)
         self._send(tx)
+        # the next interval starts now on the board's clock: its telemetry is out (module docstring)
+        self.interval_start_ns = time.monotonic_ns()
         if self.trace is not None:
-            self.trace.add('tick', t_us, self._due_wall_ns, self._ran_wall_ns, self._wall_ns())
+            self.trace.add('tick', t_us, self._due_wall_ns, self._ran_wall_ns,
+                           self.interval_start_ns + self._mono_to_wall_ns)
 
     def _send(self, tx: bytes) -> None:
         backlog = self._tx_backlog
@@ -402,12 +413,12 @@ class BoardEmulator:
         c = self.counters
         port = self.port
         select_ = select.select
-        tick_ran = 0
         while not self._stop.is_set():
             deadline = base + (k - kbase) * TICK_NS
-            # the running interval began when the last tick ran: a real board ticks on time, so the
-            # emulator's own wake-up lag is not the host's latency (module docstring)
-            start = tick_ran if tick_ran else deadline - TICK_NS
+            # the running interval began when the last tick's telemetry left: a real board ticks on
+            # time and sends at once, so the emulator's wake-up lag and tick work are not the host's
+            # latency (module docstring)
+            start = self.interval_start_ns or deadline - TICK_NS
             # between ticks: serve the port as bytes arrive, so a CMD acts on arrival (PROTOCOL §6)
             while True:
                 now = mono()
@@ -481,6 +492,7 @@ class BoardEmulator:
                 self._step_plant()
                 self._t_us_prev = t_us
                 self._segments = [(0, self.fw.pwm_applied())]
+                self.interval_start_ns = mono()
             elif not self.port.is_open:
                 # port gone: the MCU runs on with DTR low (disarmed, silent)
                 self.fw.set_host_connected(False)
@@ -492,11 +504,11 @@ class BoardEmulator:
                 self._segments = [(0, self.fw.pwm_applied())]
                 c['fw_ticks'] += 1
                 self.fw.take_tx()
+                self.interval_start_ns = mono()
             else:
                 if self._host:  # bytes that came while this thread was late: at the interval end
                     self.service((now - start) // 1000, now, t_s)
-                tick_ran = mono()
-                self._ran_wall_ns = tick_ran + self._mono_to_wall_ns
+                self._ran_wall_ns = mono() + self._mono_to_wall_ns
                 self.tick_io(t_us, now, t_s)
             c['ticks'] += 1
             k += 1

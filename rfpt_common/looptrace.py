@@ -125,15 +125,16 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
 
     - ``board_wake_lag``: tick due → tick ran, the emulator thread's wake-up lag (an artefact of
       emulating the board on a shared host: not part of ``total``),
-    - ``board_tick_to_write``: plant step, firmware tick, write,
+    - ``board_tick_to_write``: plant step, firmware tick, write (the emulator's work: a Teensy
+      takes a few µs; not part of ``total`` either),
     - ``port_to_bridge``: the pseudo-terminal and the bridge reader thread's wake-up,
     - ``bridge_decode_and_publish``: frame decode, stamp, joint-state encode and publish,
     - ``publish_to_controller``, ``controller_compute_and_publish``: as in :func:`loop_breakdown`,
     - ``controller_to_bridge``: DDS delivery and the bridge main thread's wake-up,
     - ``bridge_check_and_write``: decode, checks, CMD encode and write,
     - ``port_to_board``: the pseudo-terminal and the board's wake-up,
-    - ``total``: tick ran → CMD at the board (the emulated MCU clock of the arrival, what the
-      firmware's echo reports), ``command_delay_fraction`` = p50 of total / period, and
+    - ``total``: telemetry written → CMD at the board (the emulated MCU clock of the arrival, what
+      the firmware's echo reports), ``command_delay_fraction`` = p50 of total / period, and
       ``late_ratio``, the share of commands that acted after the next tick.
     """
     g = {k: np.asarray(v) for k, v in board.items()}
@@ -163,7 +164,7 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
     due, ran, sent = due[sel][ok], ran[sel][ok], sent[sel][ok]
     read, pub = read[sel][ok], pub[sel][ok]
     rec, snt, brec, bwr, at_board = rec[ok], snt[ok], brec[ok], bwr[ok], at_board[ok]
-    total = at_board - ran
+    total = at_board - sent
     out = {'board_wake_lag': _stats_us(ran - due),
            'board_tick_to_write': _stats_us(sent - ran),
            'port_to_bridge': _stats_us(read - sent),

@@ -66,10 +66,12 @@ def test_bridge_breakdown_joins_board_bridge_controller():
     assert legs == pytest.approx({'board_wake_lag': 50, 'board_tick_to_write': 10, 'port_to_bridge': 20,
                                   'bridge_decode_and_publish': 70, 'publish_to_controller': 50,
                                   'controller_compute_and_publish': 200, 'controller_to_bridge': 100,
-                                  'bridge_check_and_write': 100, 'port_to_board': 50, 'total': 600})
-    # the legs after the tick ran add up to the total (tick ran -> CMD at the board)
-    assert sum(v for k, v in legs.items() if k not in ('board_wake_lag', 'total')) == pytest.approx(600)
-    assert b['command_delay_fraction'] == pytest.approx(0.6) and b['late_ratio'] == 0.0
+                                  'bridge_check_and_write': 100, 'port_to_board': 50, 'total': 590})
+    # the legs after the telemetry was written add up to the total (written -> CMD at the board): the
+    # emulator's wake-up lag and its tick work are not a Teensy's
+    assert sum(v for k, v in legs.items()
+               if k not in ('board_wake_lag', 'board_tick_to_write', 'total')) == pytest.approx(590)
+    assert b['command_delay_fraction'] == pytest.approx(0.59) and b['late_ratio'] == 0.0
 
 
 @pytest.mark.ros
