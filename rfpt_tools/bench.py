@@ -182,7 +182,8 @@ def bench_realtime(seconds: float, domain_id: int) -> dict:
 
 
 def bench_emulator(seconds: float, domain_id: int) -> dict:
-    """(g) emulated board + bridge in real time, then lockstep of the same configuration (peer)."""
+    """(g) emulated board + bridge in real time, then the realtime simulator and lockstep of the
+    same configuration (peers: the serial path's target and its reference)."""
     from rfpt_sim.experiment import ExperimentConfig
     from rfpt_tools.run import run_closed_loop
 
@@ -195,6 +196,8 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
     load = [os.getloadavg()[0]]
     rt = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True)
     load.append(os.getloadavg()[0])
+    sim = run_closed_loop(config(), 'realtime', domain_id, progress=False)
+    load.append(os.getloadavg()[0])
     ls = run_closed_loop(config(), 'lockstep', domain_id, progress=False)
     load.append(os.getloadavg()[0])
     legs = rt['latency_breakdown_us']
@@ -206,8 +209,12 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
         'bridge_cmd_latency_us': rt['latency_us'], 'deadline_misses': rt['deadline_misses'],
         'miss_ratio': rt['miss_ratio'], 'e_max': rt['e_max'], 'mu_e': rt['mu_e'],
         'latched_faults_seen': rt['link'].get('latched_faults_seen'),
+        'sim_realtime': {'e_max': sim['e_max'], 'mu_e': sim['mu_e'],
+                         'command_delay_fraction': sim['command_delay_fraction'],
+                         'latency_us': sim['latency_us'], 'miss_ratio': sim['miss_ratio']},
         'lockstep_e_max': ls['e_max'], 'lockstep_mu_e': ls['mu_e'],
-        'e_max_ratio': rt['e_max'] / ls['e_max'], 'loadavg_1min': load}}
+        'e_max_ratio': rt['e_max'] / ls['e_max'], 'sim_e_max_ratio': sim['e_max'] / ls['e_max'],
+        'loadavg_1min': load}}
 
 
 def bench_floor(seconds: float = 5.0) -> dict:
@@ -301,7 +308,7 @@ def main(args=None) -> int:
         from rfpt_bridge.fw_core import default_library_path
 
         if default_library_path().is_file():
-            log(f'[bench] (g) emulated board + bridge, realtime {ns.emulator_seconds:g} s, then lockstep ...')
+            log(f'[bench] (g) emulated board + bridge, realtime {ns.emulator_seconds:g} s, then the realtime sim and lockstep ...')
             out.update(bench_emulator(ns.emulator_seconds, ns.domain_id))
         else:
             log('[bench] (g) skipped: librfpt_fw.so not built (scripts/build-firmware-host.sh)')
