@@ -90,3 +90,24 @@ def test_realtime_run_reports_the_latency_legs():
         assert 0.0 <= legs[leg]['p50'] < legs['total']['p50']
     # the same events as the sim's own latency statistics
     assert legs['total']['p50'] == pytest.approx(res['latency_us']['p50'], rel=0.2)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path):
+    # the bridge stamps in ROS time: its telemetry rows must join the controller's (they once joined
+    # nothing, and every leg came out empty)
+    from rfpt_bridge.fw_core import default_library_path
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_tools.run import run_closed_loop
+
+    if not default_library_path().is_file():
+        pytest.skip('firmware host library not built (scripts/build-firmware-host.sh)')
+    res = run_closed_loop(ExperimentConfig(seconds=1.5), 'realtime', int(os.environ['ROS_DOMAIN_ID']),
+                          progress=False, plant='emulator', trace=True, log_dir=str(tmp_path))
+    legs = res['latency_breakdown_us']
+    assert legs['total']['count'] > 500
+    assert legs['total']['p50'] > 0.0
+    assert legs['command_delay_fraction'] == pytest.approx(legs['total']['p50'] / 1000.0)
+    assert {p.name for p in tmp_path.glob('*-trace.npz')} == {'board-trace.npz', 'bridge-trace.npz',
+                                                              'controller-trace.npz'}
