@@ -66,10 +66,12 @@ def test_bridge_breakdown_joins_board_bridge_controller():
     assert legs == pytest.approx({'board_wake_lag': 50, 'board_tick_to_write': 10, 'port_to_bridge': 20,
                                   'bridge_decode_and_publish': 70, 'publish_to_controller': 50,
                                   'controller_compute_and_publish': 200, 'controller_to_bridge': 100,
-                                  'bridge_check_and_write': 100, 'port_to_board': 50, 'total': 600})
-    # the legs after the tick ran add up to the total (tick ran -> CMD at the board)
-    assert sum(v for k, v in legs.items() if k not in ('board_wake_lag', 'total')) == pytest.approx(600)
-    assert b['command_delay_fraction'] == pytest.approx(0.6) and b['late_ratio'] == 0.0
+                                  'bridge_check_and_write': 100, 'port_to_board': 50, 'total': 590})
+    # the legs after the telemetry was written add up to the total (written -> CMD at the board): the
+    # emulator's wake-up lag and its tick work are not a Teensy's
+    assert sum(v for k, v in legs.items()
+               if k not in ('board_wake_lag', 'board_tick_to_write', 'total')) == pytest.approx(590)
+    assert b['command_delay_fraction'] == pytest.approx(0.59) and b['late_ratio'] == 0.0
 
 
 @pytest.mark.ros
@@ -88,3 +90,24 @@ def test_realtime_run_reports_the_latency_legs():
         assert 0.0 <= legs[leg]['p50'] < legs['total']['p50']
     # the same events as the sim's own latency statistics
     assert legs['total']['p50'] == pytest.approx(res['latency_us']['p50'], rel=0.2)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path):
+    # the bridge stamps in ROS time: its telemetry rows must join the controller's (they once joined
+    # nothing, and every leg came out empty)
+    from rfpt_bridge.fw_core import default_library_path
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_tools.run import run_closed_loop
+
+    if not default_library_path().is_file():
+        pytest.skip('firmware host library not built (scripts/build-firmware-host.sh)')
+    res = run_closed_loop(ExperimentConfig(seconds=1.5), 'realtime', int(os.environ['ROS_DOMAIN_ID']),
+                          progress=False, plant='emulator', trace=True, log_dir=str(tmp_path))
+    legs = res['latency_breakdown_us']
+    assert legs['total']['count'] > 500
+    assert legs['total']['p50'] > 0.0
+    assert legs['command_delay_fraction'] == pytest.approx(legs['total']['p50'] / 1000.0)
+    assert {p.name for p in tmp_path.glob('*-trace.npz')} == {'board-trace.npz', 'bridge-trace.npz',
+                                                              'controller-trace.npz'}
