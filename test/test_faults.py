@@ -315,8 +315,11 @@ def test_live_realtime_loop_outlives_a_far_future_stamp_and_a_burst(foreign):
         foreign.js.publish(foreign.joint_state(far, 0.0))
         cmd = JointState(name=['motor'], effort=[-255.0])
         cmd.header.stamp = _time(far)
-        for _ in range(5):
+        # spread over 20 ms: the sim's loop reader keeps one sample (depth 1), so a burst sent at
+        # once can be overwritten by the controller's own command before the sim takes it
+        for _ in range(20):
             foreign.cmd.publish(cmd)
+            foreign.spin(0.001)
         foreign.spin(max(0.0, t0 + 2.8 - time.monotonic()))
         t_burst = time.monotonic() + 0.05
         while time.monotonic() < t_burst:   # 50 ms of an implausible (in-range) position, plausible stamps
