@@ -19,7 +19,13 @@ __all__ = ['bridge_command', 'start_bridge_process', 'emulator_command', 'wait_f
 
 
 def _param_text(value: object) -> str:
-    """A parameter value as command-line text: bools as ``true``/``false``, floats exactly (repr)."""
+    """A parameter value as command-line text: bools as ``true``/``false``, floats exactly (repr).
+
+    numpy scalars (``np.float64``, ``np.bool_``, ``np.int64``: what a sweep or a fit hands over) are
+    taken as the Python value they hold (``repr(np.float64(0.5))`` is ``'np.float64(0.5)'``).
+    """
+    if type(value).__module__ == 'numpy' and getattr(value, 'ndim', None) == 0:
+        value = value.item()
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):

@@ -85,8 +85,9 @@ class ParamSpec:
     def coerce(self, value: Any) -> Any:
         """Validate ``value`` and return it converted to the declared type.
 
-        Ints are accepted for float parameters; strings are parsed (command line). Booleans are
-        never accepted as numbers and numbers never as booleans.
+        Ints are accepted for float parameters; strings are parsed (command line); numpy scalars
+        (``np.float64``, ``np.int64``, ``np.bool_``: what sweeps and fits produce) count as the
+        Python value they hold. Booleans are never accepted as numbers and numbers never as booleans.
 
         Raises
         ------
@@ -94,6 +95,8 @@ class ParamSpec:
             Wrong type, not finite, outside the range, or not one of the choices.
         """
         v = value
+        if type(v).__module__ == 'numpy' and getattr(v, 'ndim', None) == 0:
+            v = v.item()
         if isinstance(v, str) and self.type is not str:
             v = _parse_text(self, v)
         if self.type is bool:

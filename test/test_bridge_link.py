@@ -171,6 +171,11 @@ def test_process_helpers_validate_before_starting(tmp_path):
                                                   '-p', 'port:=/dev/ttyACM0']
     assert emulator_main(['--set', 'no_such_param=1']) == 2
     assert emulator_main(['--corrupt-p', '2']) == 2
+    # numpy scalars (what a sweep or a fit hands over) as the values they hold
+    import numpy as np
+    argv = emulator_command({'spring_enabled': np.bool_(True), 'inertia_kg_m2': np.float64(0.04),
+                             'substeps': np.int64(12)}, '/tmp/x')
+    assert argv[-6:] == ['--set', 'spring_enabled=true', '--set', 'inertia_kg_m2=0.04', '--set', 'substeps=12']
 
 
 def test_tlm_joint_state_velocity_only_with_edge_timing():

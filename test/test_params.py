@@ -1,6 +1,7 @@
 """The one parameter spec: validation, YAML files generated from it, ROS param files."""
 import math
 
+import numpy as np
 import pytest
 
 from rfpt_controller.params import CONTROLLER_PARAMS
@@ -56,6 +57,13 @@ def test_paper_defaults():
     (ParamSpec('x', int, 1, '', ''), '7', True),
     (ParamSpec('x', bool, True, '', ''), 1, False),
     (ParamSpec('x', str, 'a', '', '', choices=('a', 'b')), 'c', False),
+    # numpy scalars count as the Python values they hold (sweeps and fits hand them over)
+    (ParamSpec('x', float, 1.0, '', ''), np.float64(0.5), True),
+    (ParamSpec('x', int, 1, '', ''), np.int64(2), True),
+    (ParamSpec('x', bool, True, '', ''), np.bool_(False), True),
+    (ParamSpec('x', bool, True, '', ''), np.int64(1), False),
+    (ParamSpec('x', float, 1.0, '', ''), np.bool_(True), False),
+    (ParamSpec('x', float, 1.0, '', ''), np.array([0.5]), False),
 ])
 def test_spec_coercion(spec, value, ok):
     if ok:
