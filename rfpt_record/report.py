@@ -131,7 +131,7 @@ def bench_namespace(path: str, metadata: dict | None = None) -> str:
     reader = RecordingReader(path)
     for _ in reader.messages(topics=()):
         pass
-    for suffix in ('/rfpt/internals', '/joint_states'):
+    for suffix in (INTERNALS.root_name, JOINT_STATES.root_name):
         found = sorted(t[:-len(suffix)] for t in reader.topics if t.endswith(suffix))
         if len(found) == 1:
             return found[0]

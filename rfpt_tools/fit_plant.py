@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from rfpt_common.contract import JOINT_STATES
 from rfpt_common.paramspec import ParamError, ParamTable, load_ros_params_yaml, to_ros_params_yaml
 from rfpt_sim.fit_plant import (DEFAULT_FIT, DEFAULT_SEGMENTS_S, PER_RUN, PROG, FitError, RunData, fit_plant,
                                 fittable_names)
@@ -43,7 +44,7 @@ def load_bag(path: str, window: tuple[float, float] | None = None) -> RunData:
     from rfpt_record.mcap_reader import read_metadata
     from rfpt_record.report import SIM_TIME_LIMIT_NS, lookup_param, parse_bool, unique_by_stamp
 
-    cols = unique_by_stamp(read_joint_state_columns(path, '/joint_states'))
+    cols = unique_by_stamp(read_joint_state_columns(path, JOINT_STATES.root_name))
     if cols['stamp_ns'].size == 0:
         raise FitError(f'{path}: no /joint_states messages')
     if cols['position'].shape[1] == 0 or np.all(np.isnan(cols['position'][:, 0])):
