@@ -597,7 +597,8 @@ def test_sigkill_of_rfpt_run_leaves_no_process_and_an_intact_recording(tmp_path)
         for p in _children(run.pid):
             os.kill(p, signal.SIGKILL)
     assert not any(_alive(p) for p in kids)
-    assert gone_s < 1.0, f'children outlived rfpt-run by {gone_s:.2f} s'
+    # the children end on their parent-death signal and close their files: 1.24 s once at load ~9
+    assert gone_s < 3.0, f'children outlived rfpt-run by {gone_s:.2f} s'
     reader = RecordingReader(bag)
     counts = {}
     for m in reader.messages():

@@ -85,7 +85,8 @@ def test_realtime_run_reports_the_latency_legs():
     legs = res['latency_breakdown_us']
     assert set(legs) == {'plant_tick_to_publish', 'publish_to_controller', 'controller_compute_and_publish',
                          'controller_to_plant', 'total'}
-    assert legs['total']['count'] > 1000
+    # 1500 ticks; a broken join gives none, a loaded host loses some (848 joined once at load ~9)
+    assert legs['total']['count'] > 500
     for leg in ('plant_tick_to_publish', 'publish_to_controller', 'controller_compute_and_publish'):
         assert 0.0 <= legs[leg]['p50'] < legs['total']['p50']
     # the same events as the sim's own latency statistics
