@@ -19,13 +19,7 @@ __all__ = ['bridge_command', 'start_bridge_process', 'emulator_command', 'wait_f
 
 
 def _param_text(value: object) -> str:
-    """A parameter value as command-line text: bools as ``true``/``false``, floats exactly (repr).
-
-    numpy scalars (``np.float64``, ``np.bool_``, ``np.int64``: what a sweep or a fit hands over) are
-    taken as the Python value they hold (``repr(np.float64(0.5))`` is ``'np.float64(0.5)'``).
-    """
-    if type(value).__module__ == 'numpy' and getattr(value, 'ndim', None) == 0:
-        value = value.item()
+    """A coerced parameter value as command-line text: bools as ``true``/``false``, floats exactly (repr)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
@@ -60,9 +54,10 @@ def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
     """
     values = dict(params or {})
     values['port'] = port
-    BRIDGE_PARAMS.validate(values)
+    coerced = BRIDGE_PARAMS.validate(values)  # the spec's types (a numpy scalar becomes a float)
     cmd = [sys.executable, '-m', 'rfpt_bridge.bridge_node', '--ros-args']
-    for name, value in values.items():
+    for name in values:
+        value = coerced[name]
         text = "''" if value == '' else _param_text(value)  # an empty string must stay a string
         cmd += ['-p', f'{name}:={text}']
     cmd += [str(a) for a in extra_args]
@@ -107,12 +102,12 @@ def emulator_command(plant_overrides: Optional[Mapping[str, object]] = None,
         If a plant override is invalid.
     """
     overrides = dict(plant_overrides or {})
-    PLANT_PARAMS.validate(overrides)
+    coerced = PLANT_PARAMS.validate(overrides)  # the spec's types (a numpy scalar becomes a float)
     cmd = [sys.executable, '-m', 'rfpt_bridge.emulator']
     if link_path:
         cmd += ['--link', str(link_path)]
-    for name, value in overrides.items():
-        cmd += ['--set', f'{name}={_param_text(value)}']
+    for name in overrides:
+        cmd += ['--set', f'{name}={_param_text(coerced[name])}']
     cmd += [str(a) for a in extra_args]
     return cmd
 

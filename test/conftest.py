@@ -54,24 +54,12 @@ def pytest_collection_modifyitems(config, items):
 
 
 _LANE = pytest.StashKey[str]()
-_SAVED_DOMAIN = pytest.StashKey[object]()
+#: The domain the ros and install lanes use (set above, before any rclpy import).
+_DOMAIN = os.environ['ROS_DOMAIN_ID']
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
     # Before any fixture of the item is set up (module fixtures included), so they see it too.
-    item.stash[_SAVED_DOMAIN] = os.environ.get('ROS_DOMAIN_ID')
-    if item.stash.get(_LANE, 'ros') in ('unit', 'sim'):
-        os.environ['ROS_DOMAIN_ID'] = NO_ROS_DOMAIN
-    else:
-        os.environ['ROS_DOMAIN_ID'] = _DOMAIN
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_runtest_teardown(item, nextitem):
-    saved = item.stash.get(_SAVED_DOMAIN, None)
-    if saved is not None:
-        os.environ['ROS_DOMAIN_ID'] = saved
-
-
-_DOMAIN = os.environ['ROS_DOMAIN_ID']
+    lane = item.stash.get(_LANE, 'ros')
+    os.environ['ROS_DOMAIN_ID'] = NO_ROS_DOMAIN if lane in ('unit', 'sim') else _DOMAIN

@@ -74,6 +74,7 @@ def layer_violations(paths) -> list:
 
 def private_violations(paths) -> list:
     out = []
+    module_files = {str(p.relative_to(ROOT)) for p in modules()}
     for path in paths:
         rel = path.relative_to(ROOT)
         this = '.'.join(rel.with_suffix('').parts)
@@ -87,7 +88,7 @@ def private_violations(paths) -> list:
             for name in names:
                 if name.startswith('_') and not name.startswith('__') and module != this:
                     out.append(f'{rel}:{line}: imports private {module}.{name}')
-                elif f'{module}.{name}'.replace('.', '/') + '.py' in {str(p.relative_to(ROOT)) for p in modules()}:
+                elif f'{module}.{name}'.replace('.', '/') + '.py' in module_files:
                     aliases[name] = f'{module}.{name}'
         tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
         for node in ast.walk(tree):
