@@ -89,7 +89,7 @@ from rfpt_bridge import protocol
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 from rfpt_bridge.serial_link import SerialLink, tlm_joint_state
 
-__all__ = ['BridgeNode', 'main']
+__all__ = ['BridgeNode', 'disarm_at_exit', 'main']
 
 
 # ====================================================================== ROS node
@@ -100,8 +100,14 @@ class BridgeNode(LifecycleNode):
     deactivate / cleanup / shutdown / error = DISARM (and close the port for the last three).
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, controller=None, **kwargs):
+        """``controller``: a controller in this process that answers each telemetry frame on the
+        reader thread, in place of commands from ``rfpt/command`` (``rfpt-bridge-controller``,
+        rfpt_tools/bridge_controller.py). It has ``answer(sec, nsec, names, position, velocity,
+        effort)`` → PWM or None (the joint state's fields) and ``publish_pending()`` (its topics,
+        called after the CMD is written). Other keywords go to :class:`rclpy.lifecycle.LifecycleNode`."""
         super().__init__('bridge', **kwargs)
+        self.controller = controller
         values = declare_tables(self, (BRIDGE_PARAMS,))
         self.params = ValidatedParams(self, (BRIDGE_PARAMS,), values, immediate={
             'diagnostics_period_s': lambda period_s: set_timer_period(self.diag_timer, period_s)})
@@ -114,7 +120,8 @@ class BridgeNode(LifecycleNode):
         self.js_pub = self.create_publisher(JointState, JOINT_STATES.name, JOINT_STATES.pub_qos.profile)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
         # loop topics as exact CDR (rfpt_common.cdr), like the controller and simulator nodes
-        self.command_sub = DirectSubscription(self, JointState, COMMAND.name, COMMAND.sub_qos.profile, raw=True)
+        self.command_sub = (DirectSubscription(self, JointState, COMMAND.name, COMMAND.sub_qos.profile, raw=True)
+                            if controller is None else None)
         self.create_service(Trigger, '~/arm', self.arm_callback)
         self.create_service(Trigger, '~/disarm', self.disarm_callback)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback)
@@ -244,12 +251,20 @@ class BridgeNode(LifecycleNode):
             self.done.set()   # duration reached (MCU time): this and later frames are not published
             return
         sec, nsec = divmod(ros_stamp_ns, 1_000_000_000)
-        data = encode_joint_state_fields(
-            sec, nsec, '', self._names, *tlm_joint_state(tlm, self._q0, self._rad_per_count))
+        fields = tlm_joint_state(tlm, self._q0, self._rad_per_count)
+        controller = self.controller
+        if controller is not None:
+            # in-process controller: the CMD goes on the wire before anything is published
+            pwm = controller.answer(sec, nsec, self._names, *fields)
+            if pwm is not None:
+                self.forward_command(self._names, (pwm,), ros_stamp_ns, time.monotonic_ns())
+        data = encode_joint_state_fields(sec, nsec, '', self._names, *fields)
         try:
             self.js_pub.publish(data)
+            if controller is not None:
+                controller.publish_pending()
         except Exception:
-            if rclpy.ok():
+            if rclpy.ok(context=self.context):
                 raise
             return  # shutting down: the context is gone
         done_ns = time.monotonic_ns()
@@ -271,7 +286,7 @@ class BridgeNode(LifecycleNode):
 
     def link_event_callback(self, text: str, level: str) -> None:
         """Log link events; publish diagnostics at once on MCU state changes and link loss."""
-        if not rclpy.ok():
+        if not rclpy.ok(context=self.context):
             print(f'rfpt-bridge: {text}', flush=True)
             return
         log = self.get_logger()
@@ -294,18 +309,25 @@ class BridgeNode(LifecycleNode):
 
     def command_callback(self, msg) -> None:
         """Validate one command (a decoded JointState), match it to its telemetry frame, send it."""
-        now = time.monotonic_ns()
+        self.forward_command(msg.name, msg.effort, stamp_to_ns(msg.header.stamp), time.monotonic_ns())
+
+    def forward_command(self, names, effort, stamp: int, now: int) -> None:
+        """Validate one command, match it to its telemetry frame by ``stamp`` [ns], send it.
+
+        The one rule for commands from ``rfpt/command`` and from an in-process controller (both
+        threads take it; ``now``: host monotonic time it was received [ns]).
+        """
         c = self.cmd_counts
         c['received'] += 1
         try:
-            idx = list(msg.name).index(self.joint_name)
+            idx = list(names).index(self.joint_name)
         except ValueError:  # another joint's command, or one naming no joint: not ours
             c['wrong_joint'] += 1
             return
-        if len(msg.effort) <= idx:
+        if len(effort) <= idx:
             c['malformed'] += 1
             return
-        x = float(msg.effort[idx])
+        x = float(effort[idx])
         try:
             wire = protocol.pwm_to_wire(x, pwm_max=32767)
         except ValueError:
@@ -317,7 +339,6 @@ class BridgeNode(LifecycleNode):
             self._warn_throttled('range', f'refused command {x!r}: |pwm| > pwm_limit '
                                           f'{self.pwm_limit}: not sent')
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         with self._stamps_lock:
             entry = self._stamps.get(stamp)
         if entry is None:
@@ -373,9 +394,9 @@ class BridgeNode(LifecycleNode):
 
         Returns 1 if the bridge failed (:attr:`failed`), else 0.
         """
-        take = self.command_sub.take
+        take = self.command_sub.take if self.command_sub is not None else None
         t_start = time.monotonic()
-        while rclpy.ok() and not self.done.is_set():
+        while rclpy.ok(context=self.context) and not self.done.is_set():
             if (self.start_timeout_s and not self.cmd_counts['sent']
                     and time.monotonic() - t_start > self.start_timeout_s):
                 self.failed = (f'no command forwarded within start_timeout_s '
@@ -383,7 +404,11 @@ class BridgeNode(LifecycleNode):
                                f'session ready: {self.link.session_ready}')
                 self.get_logger().error(self.failed)
                 return 1
-            data = take(0.05)
+            if take is None:   # the in-process controller answers on the reader thread
+                self.done.wait(0.05)
+                data = None
+            else:
+                data = take(0.05)
             if data is not None:
                 try:
                     msg = decode_joint_state(data)
@@ -495,7 +520,8 @@ class BridgeNode(LifecycleNode):
         print(f'rfpt-bridge: summary {json.dumps(summary)}', flush=True)
 
 
-def _disarm_at_exit(node: BridgeNode) -> None:
+def disarm_at_exit(node: BridgeNode) -> None:
+    """Exit hook of the bridge's process: DISARM, stop the link, write the summary (never raises)."""
     try:
         node.shutdown()
     except Exception as exc:  # never skip the cleanup that follows
@@ -506,7 +532,7 @@ def main(args=None):
     """Entry point of ``bridge`` / ``rfpt-bridge``; SIGINT/SIGTERM disarm the board and exit."""
     if handle_help(args, 'rfpt-bridge', __doc__, (BRIDGE_PARAMS,)):
         return 0
-    return run_loop_node(BridgeNode, 'rfpt-bridge', args, loop_subs=('command_sub',), on_exit=_disarm_at_exit,
+    return run_loop_node(BridgeNode, 'rfpt-bridge', args, loop_subs=('command_sub',), on_exit=disarm_at_exit,
                          sigterm_exits=True)
 
 

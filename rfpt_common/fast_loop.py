@@ -72,11 +72,14 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
     ----------
     make_node : callable
         Builds the node (after ``rclpy.init``); the node has ``run()`` (returns an exit code or
-        None) and may raise :class:`rfpt_common.node_params.StartupParamError`.
+        None) and may raise :class:`rfpt_common.node_params.StartupParamError`. It may return a
+        tuple ``(node, *more)``: several nodes in this process, all served by the executor, the
+        first one's ``run()`` in this thread.
     prog : str
         Program name for error messages.
     loop_subs : iterable of str
-        Attribute names of the node's :class:`DirectSubscription` objects, destroyed at exit.
+        Attribute names of the nodes' :class:`DirectSubscription` objects (a node without one, or
+        with None there, is skipped), destroyed at exit.
     on_exit : callable, optional
         ``f(node)`` called once at exit, before the executor stops (e.g. print a summary, disarm).
     sigterm_exits : bool
@@ -126,11 +129,15 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
     if sigterm_exits:
         signal.signal(signal.SIGTERM, _interrupt)
     node = executor = spinner = None
+    nodes = ()
     code = 0
     try:
-        node = make_node()
+        made = make_node()
+        nodes = made if isinstance(made, tuple) else (made,)
+        node = nodes[0]
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for each in nodes:
+            executor.add_node(each)
         spinner = threading.Thread(target=spin, args=(executor,), name=f'{prog}-executor', daemon=True)
         spinner.start()
         code = node.run() or 0
@@ -148,9 +155,11 @@ def run_loop_node(make_node, prog: str, args=None, loop_subs=(), on_exit=None,
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
             spinner.join(timeout=2.0)
-        if node is not None:
+        for each in nodes:
             for name in loop_subs:
-                getattr(node, name).destroy()
-            node.destroy_node()
+                sub = getattr(each, name, None)
+                if sub is not None:
+                    sub.destroy()
+            each.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -112,7 +112,8 @@ def loop_breakdown(plant: Mapping[str, np.ndarray], controller: Mapping[str, np.
 
 
 def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.ndarray],
-                     controller: Mapping[str, np.ndarray], period_ns: int = 1_000_000) -> dict:
+                     controller: Mapping[str, np.ndarray], period_ns: int = 1_000_000,
+                     composed: bool = False) -> dict:
     """Split the command latency of the serial path (board tick due → CMD at the board) [µs].
 
     ``board`` (the emulated board, :class:`rfpt_bridge.board.BoardEmulator`) has
@@ -136,6 +137,14 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
     - ``total``: telemetry written → CMD at the board (the emulated MCU clock of the arrival, what
       the firmware's echo reports), ``command_delay_fraction`` = p50 of total / period, and
       ``late_ratio``, the share of commands that acted after the next tick.
+
+    ``composed`` (the controller in the bridge's process, rfpt_tools.bridge_controller: the reader
+    thread decodes, steps the controller and writes the CMD, and publishes after that): the legs
+    between ``port_to_bridge`` and ``port_to_board`` are ``bridge_decode`` (frame decode, stamp →
+    seq map), ``controller_compute`` (the controller's checks, step and command encode) and
+    ``bridge_check_and_write`` (checks, CMD encode and write), and ``publish_after_write`` (joint
+    state, command, reference and internals published once the CMD is out) is not part of
+    ``total``.
     """
     g = {k: np.asarray(v) for k, v in board.items()}
     b = {k: np.asarray(v) for k, v in bridge.items()}
@@ -165,16 +174,27 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
     read, pub = read[sel][ok], pub[sel][ok]
     rec, snt, brec, bwr, at_board = rec[ok], snt[ok], brec[ok], bwr[ok], at_board[ok]
     total = at_board - sent
-    out = {'board_wake_lag': _stats_us(ran - due),
-           'board_tick_to_write': _stats_us(sent - ran),
-           'port_to_bridge': _stats_us(read - sent),
-           'bridge_decode_and_publish': _stats_us(pub - read),
-           'publish_to_controller': _stats_us(rec - pub),
-           'controller_compute_and_publish': _stats_us(snt - rec),
-           'controller_to_bridge': _stats_us(brec - snt),
-           'bridge_check_and_write': _stats_us(bwr - brec),
-           'port_to_board': _stats_us(at_board - bwr),
-           'total': _stats_us(total)}
+    if composed:
+        out = {'board_wake_lag': _stats_us(ran - due),
+               'board_tick_to_write': _stats_us(sent - ran),
+               'port_to_bridge': _stats_us(read - sent),
+               'bridge_decode': _stats_us(rec - read),
+               'controller_compute': _stats_us(snt - rec),
+               'bridge_check_and_write': _stats_us(bwr - snt),
+               'port_to_board': _stats_us(at_board - bwr),
+               'publish_after_write': _stats_us(pub - bwr),
+               'total': _stats_us(total)}
+    else:
+        out = {'board_wake_lag': _stats_us(ran - due),
+               'board_tick_to_write': _stats_us(sent - ran),
+               'port_to_bridge': _stats_us(read - sent),
+               'bridge_decode_and_publish': _stats_us(pub - read),
+               'publish_to_controller': _stats_us(rec - pub),
+               'controller_compute_and_publish': _stats_us(snt - rec),
+               'controller_to_bridge': _stats_us(brec - snt),
+               'bridge_check_and_write': _stats_us(bwr - brec),
+               'port_to_board': _stats_us(at_board - bwr),
+               'total': _stats_us(total)}
     out['command_delay_fraction'] = (float(np.percentile(total, 50)) / period_ns if total.size
                                      else float('nan'))
     out['late_ratio'] = float(np.mean(total > period_ns)) if total.size else float('nan')

@@ -21,6 +21,7 @@ EXECUTABLES = {
     'report': 'rfpt_record.report:main',
     'identify': 'rfpt_record.identify:main',
     'bridge': 'rfpt_bridge.bridge_node:main',
+    'bridge-controller': 'rfpt_tools.bridge_controller:main',
     'emulator': 'rfpt_bridge.emulator:main',
     'bench': 'rfpt_tools.bench:main',
     'sweep': 'rfpt_tools.sweep:main',

@@ -46,7 +46,10 @@ _EMPTY = ()
 class ControllerNode(Node):
     """Thin ROS wrapper around :class:`RfptController` (floats in, floats out)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, samples_from_topic: bool = True, **kwargs):
+        """``samples_from_topic=False``: no ``joint_states`` subscription; another node of this
+        process hands each sample to :meth:`answer` (rfpt_tools.bridge_controller: the controller in
+        the bridge's process). Other keywords go to :class:`rclpy.node.Node`."""
         super().__init__('controller', **kwargs)
         values = declare_tables(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS))
         self.params = ValidatedParams(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS), values, immediate={
@@ -58,6 +61,7 @@ class ControllerNode(Node):
         self.timeout_s = values['joint_state_timeout_s']
         self.trace = LoopTrace(values['loop_trace_file'], {'step': ('stamp_ns', 'received_ns', 'sent_ns')})
         self._received_ns = 0
+        self._last_step_t0 = None  # perf_counter time of the last step (loop health)
         self._side = None         # reference + internals of the last step, not yet published
         self.side_delay_s = SIDE_DELAY_S
 
@@ -65,7 +69,10 @@ class ControllerNode(Node):
         self.reference_pub = self.create_publisher(JointState, REFERENCE.name, REFERENCE.pub_qos.profile)
         self.internals_pub = self.create_publisher(JointState, INTERNALS.name, INTERNALS.pub_qos.profile)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
-        self.joint_state_sub = DirectSubscription(self, JointState, JOINT_STATES.name, JOINT_STATES.sub_qos.profile, raw=True)
+        self.joint_state_sub = (DirectSubscription(self, JointState, JOINT_STATES.name, JOINT_STATES.sub_qos.profile,
+                                                   raw=True) if samples_from_topic else None)
+        self._command_pending = False   # answer(): the command is published by publish_pending()
+        self._last_pwm = 0.0
         self.lock = threading.Lock()  # core state: loop thread vs. services/timers on the executor
         self.create_service(SetBool, '~/enable', self.enable_callback)
         self.create_service(Trigger, '~/reset', self.reset_callback)
@@ -102,11 +109,9 @@ class ControllerNode(Node):
         take = self.joint_state_sub.take
         lock = self.lock
         clock = time.perf_counter
-        timing = self.timing
-        last = None
         wall_ns = time.time_ns
         side_delay_s = self.side_delay_s
-        while rclpy.ok():
+        while rclpy.ok(context=self.context):
             data = take(side_delay_s if self._side else 0.05)
             if data is None:
                 if self._side:
@@ -121,16 +126,57 @@ class ControllerNode(Node):
                 continue
             with lock:
                 self.joint_state_callback(msg)
-            t1 = clock()
-            # loop health: compute time per step and the largest gap between joint states
-            timing['max_step_us'] = max(timing['max_step_us'], (t1 - t0) * 1e6)
-            timing['sum_step_us'] += (t1 - t0) * 1e6
-            if last is not None:
-                timing['max_gap_ms'] = max(timing['max_gap_ms'], (t0 - last) * 1e3)
-            last = t0
+            self._account_step(t0, clock())
 
-    def joint_state_callback(self, msg) -> None:
+    def _account_step(self, t0: float, t1: float) -> None:
+        """Loop health: compute time per step and the largest gap between joint states [perf_counter s]."""
+        timing = self.timing
+        timing['max_step_us'] = max(timing['max_step_us'], (t1 - t0) * 1e6)
+        timing['sum_step_us'] += (t1 - t0) * 1e6
+        if self._last_step_t0 is not None:
+            timing['max_gap_ms'] = max(timing['max_gap_ms'], (t0 - self._last_step_t0) * 1e3)
+        self._last_step_t0 = t0
+
+    def answer(self, msg):
+        """One sample handed over in-process (``samples_from_topic=False``): the command answering it.
+
+        The same checks and step as a ``joint_states`` message (:meth:`joint_state_callback`), but
+        nothing is published yet, so the caller can put the command on the wire first; it then calls
+        :meth:`publish_pending` (command, reference, internals: for recording and plots).
+
+        Parameters
+        ----------
+        msg
+            A decoded JointState (``header.stamp.sec/nanosec``, ``name``, ``position``, ``velocity``,
+            ``effort``), as :func:`rfpt_common.cdr.decode_joint_state` returns.
+
+        Returns
+        -------
+        float or None
+            The PWM answering ``msg``, or None if it is not answered (refused stamp or joint, a
+            duplicate: the caller has sent that answer already).
+        """
+        self._received_ns = time.time_ns()
+        t0 = time.perf_counter()
+        with self.lock:
+            steps = self.counts['steps']
+            self.joint_state_callback(msg, publish=False)
+            pwm = self._last_pwm if self.counts['steps'] != steps else None
+        self._account_step(t0, time.perf_counter())
+        return pwm
+
+    def publish_pending(self) -> None:
+        """Publish what :meth:`answer` held back: the command, then reference and internals."""
+        if self._command_pending:
+            self._command_pending = False
+            self.command_pub.publish(self._cmd_bytes)
+        if self._side:
+            self._publish_side()
+
+    def joint_state_callback(self, msg, publish: bool = True) -> None:
         """Compute and publish the command answering ``msg`` (a decoded JointState).
+
+        ``publish=False`` (:meth:`answer`): compute only; :meth:`publish_pending` publishes.
 
         Only the entry named ``joint_name`` is used; a message without it is refused (counted as
         ``wrong_joint``). The stamp must fit the stream (:class:`~.stampguard.StampGuard` on this
@@ -194,14 +240,18 @@ class ControllerNode(Node):
         pwm = core.step(self._last_rel_ns * 1e-9, q, applied, velocity)
         sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
         self._cmd_bytes = encode_joint_state_fields(sec, nsec, '', self._names, _EMPTY, _EMPTY, [pwm])
-        self.command_pub.publish(self._cmd_bytes)
+        self._last_pwm = pwm
+        if publish:
+            self.command_pub.publish(self._cmd_bytes)
+        else:
+            self._command_pending = True
         self.trace.add('step', stamp_ns, self._received_ns, time.time_ns())
         self.counts['steps'] += 1
         if self.publish_internals:
             if self._side:
                 self._publish_side()   # the previous step's, still pending: keep the order
             self._side = (sec, nsec, self._int_labels, [core.q_n, core.qd_n, core.qdd_n], core.internal_values())
-            if not self.side_delay_s:
+            if publish and not self.side_delay_s:
                 self._publish_side()
         if core.status != self._last_status:
             if core.status == STATUS_BAD_MEASUREMENT:
@@ -327,10 +377,11 @@ def main(args=None):
     if handle_help(args, 'rfpt-controller', __doc__, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
         return 0
     return run_loop_node(ControllerNode, 'rfpt-controller', args, loop_subs=('joint_state_sub',),
-                         on_exit=_on_exit)
+                         on_exit=report_at_exit)
 
 
-def _on_exit(node: ControllerNode) -> None:
+def report_at_exit(node: ControllerNode) -> None:
+    """Exit hook of the controller's process: save the loop trace, print the counters."""
     node.trace.save()
     print(f'controller stopped: {node.counts}, {node.timing}', flush=True)
 

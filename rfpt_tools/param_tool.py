@@ -43,15 +43,18 @@ def _parse_value(text: str):
 class ParamTool:
     """Blocking wrappers around :class:`AsyncParameterClient` for one remote node."""
 
-    def __init__(self, node, remote: str, timeout_s: float):
+    def __init__(self, node, remote: str, timeout_s: float, executor=None):
+        """``executor``: spins ``node`` while waiting (default rclpy's global one, which needs the
+        default context; give one for a node of another context)."""
         self.node = node
         self.timeout_s = timeout_s
+        self.executor = executor
         self.client = AsyncParameterClient(node, remote)
         if not self.client.wait_for_services(timeout_sec=timeout_s):
             raise RuntimeError(f"node '{remote}' has no parameter services (is it running, same ROS_DOMAIN_ID?)")
 
     def _wait(self, future):
-        rclpy.spin_until_future_complete(self.node, future, timeout_sec=self.timeout_s)
+        rclpy.spin_until_future_complete(self.node, future, executor=self.executor, timeout_sec=self.timeout_s)
         if not future.done() or future.result() is None:
             raise RuntimeError('no answer from the parameter service')
         return future.result()

@@ -205,7 +205,7 @@ def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None
 def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
                     timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None,
                     plant: str = 'sim', port: str | None = None, trace: bool = False,
-                    overwrite: bool = False, namespace: str = '') -> dict:
+                    overwrite: bool = False, namespace: str = '', separate_controller: bool = False) -> dict:
     """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
 
     With ``record`` a recorder process (``rfpt-record``) writes every testbench topic to that MCAP
@@ -223,7 +223,9 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
 
     ``plant``: ``'sim'`` (the simulator node), ``'emulator'`` (the firmware core on a
     pseudo-terminal driving the same plant, behind the serial bridge) or ``'serial'`` (the real
-    Teensy on ``port``, behind the bridge). The last two run on the MCU clock: realtime only.
+    Teensy on ``port``, behind the bridge). The last two run on the MCU clock: realtime only, and
+    the controller runs in the bridge's process (``rfpt-bridge-controller``: the CMD is written from
+    the serial reader thread) unless ``separate_controller`` (its own process, over DDS).
 
     Raises
     ------
@@ -252,13 +254,13 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     tmp = tempfile.mkdtemp(prefix='rfpt-run-')
     # on failure the directory stays: the error message points at the node logs in it
     out = _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace, overwrite,
-                  namespace)
+                  namespace, plant != 'sim' and not separate_controller)
     shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 
 def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace, overwrite,
-            namespace) -> dict:
+            namespace, composed) -> dict:
     logs = log_dir or tmp
     os.makedirs(logs, exist_ok=True)
     summary_file = os.path.join(tmp, 'sim-summary.json')
@@ -278,9 +280,15 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     sim_log = open(os.path.join(logs, 'sim.log'), 'w', encoding='utf-8')
     t0 = time.monotonic()
     try:
-        ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
-                                 params] + bench + sim_time, env=env, stdout=ctrl_log, stderr=subprocess.STDOUT,
-                                preexec_fn=die_with_parent)
+        if composed:   # one process: bridge + controller (rfpt_tools.bridge_controller)
+            sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
+                                     bench, logs if trace else '', controller_params=params)
+            ctrl, ctrl_log_name = sim, sim_log.name
+        else:
+            ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
+                                     params] + bench + sim_time, env=env, stdout=ctrl_log, stderr=subprocess.STDOUT,
+                                    preexec_fn=die_with_parent)
+            ctrl_log_name = ctrl_log.name
         if record:
             meta = os.path.join(tmp, 'run-parameters.json')
             with open(meta, 'w', encoding='utf-8') as fh:
@@ -302,7 +310,8 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                 raise _failed(f'recorder exited with {rec.returncode}', rec_log)
             if ctrl.poll() is not None:
                 ctrl_log.flush()
-                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log.name)
+                sim_log.flush()
+                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log_name)
             if time.monotonic() > match_deadline:
                 raise RuntimeError('controller did not come up within 30 s')
             time.sleep(0.05)
@@ -312,8 +321,9 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
             sim = subprocess.Popen([py, '-m', 'rfpt_sim.sim_node', '--ros-args', '--params-file', params] + bench,
                                    env=env, stdout=sim_log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent)
         else:
-            sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
-                                     bench, logs if trace else '')
+            if not composed:
+                sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
+                                         bench, logs if trace else '')
             bridge_lifecycle = LifecycleClient(collector.node, 'bridge')
             # the managed bridge: configure (open the port), and once the controller answers its joint
             # states, activate (ARM): the MCU watchdog (100 ms without a command) cannot trip before
@@ -330,7 +340,8 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
             now = time.monotonic()
             if ctrl.poll() is not None:
                 ctrl_log.flush()
-                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log.name)
+                sim_log.flush()
+                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log_name)
             if now - t0 > timeout_s:
                 raise RuntimeError(f'run did not finish within {timeout_s:.0f} s; see {sim_log.name}')
             if progress and now - last_print >= 2.0:
@@ -402,6 +413,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                 'command_delay_fraction': final_delay})
     if plant != 'sim':
         out.update({k: sim_summary[k] for k in ('deadline_misses', 'miss_ratio', 'latency_us', 'link', 'board')})
+        out['controller_process'] = 'bridge' if composed else 'separate'
     elif mode == 'realtime':
         out.update({'deadline_misses': sim_summary['deadline_misses'], 'miss_ratio': sim_summary['miss_ratio'],
                     'latency_us': {k: sim_summary['latency_us'][k] for k in ('p50', 'p99', 'max')},
@@ -423,7 +435,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
         with np.load(os.path.join(logs, 'board-trace.npz')) as gs, \
                 np.load(os.path.join(logs, 'bridge-trace.npz')) as bs, \
                 np.load(os.path.join(logs, 'controller-trace.npz')) as cs:
-            out['latency_breakdown_us'] = bridge_breakdown(dict(gs), dict(bs), dict(cs))
+            out['latency_breakdown_us'] = bridge_breakdown(dict(gs), dict(bs), dict(cs), composed=composed)
     if record:
         if rec.returncode != 0 or not os.path.exists(rec_summary_file):
             raise _failed(f'recorder failed (exit {rec.returncode})', os.path.join(logs, 'recorder.log'))
@@ -435,10 +447,13 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     return out
 
 
-def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace_dir=''):
+def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace_dir='',
+                  controller_params=''):
     """Emulated board (optional) and serial bridge processes in place of the simulator node.
 
     ``trace_dir``: where the board and the bridge write their loop traces (``''``: no trace).
+    ``controller_params``: a parameter file with the controller's section: the controller runs in
+    the bridge's process (``rfpt-bridge-controller``).
     """
     from rfpt_bridge.processes import start_bridge_process, start_emulator_process
 
@@ -460,8 +475,17 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
               'counts_per_rev': cfg.plant['encoder_counts_per_rev']}
     if trace_dir:
         params['loop_trace_file'] = os.path.join(trace_dir, 'bridge-trace.npz')
-    bridge = start_bridge_process(port, params, extra_args=bench, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                  preexec_fn=die_with_parent)
+    if controller_params:
+        from rfpt_tools.bridge_controller import bridge_controller_command, bridge_section_yaml
+
+        bridge_params = os.path.join(tmp, 'bridge-params.yaml')
+        with open(bridge_params, 'w', encoding='utf-8') as fh:
+            fh.write(bridge_section_yaml(port, params))
+        bridge = subprocess.Popen(bridge_controller_command([controller_params, bridge_params], bench), env=env,
+                                  stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent)
+    else:
+        bridge = start_bridge_process(port, params, extra_args=bench, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                      preexec_fn=die_with_parent)
     return bridge, emu
 
 
@@ -577,6 +601,9 @@ def main(args=None) -> int:
     ap.add_argument('--trace', action='store_true',
                     help='realtime (sim or emulator): time-stamp every step in the nodes and print the '
                          'command latency split into its legs (docs/TIMING.md)')
+    ap.add_argument('--separate-controller', action='store_true',
+                    help='--plant serial|emulator: the controller in its own process, commands over DDS (default: '
+                         'in the bridge\'s process, rfpt-bridge-controller, the CMD written from the serial reader)')
     ns = ap.parse_args(args)
     try:
         cfg = config_from_args(ns)
@@ -602,7 +629,8 @@ def main(args=None) -> int:
                 return 2
         res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
                               record=ns.record, plant=ns.plant, port=ns.port, trace=ns.trace,
-                              overwrite=ns.overwrite, namespace=ns.namespace)
+                              overwrite=ns.overwrite, namespace=ns.namespace,
+                              separate_controller=ns.separate_controller)
     except (RuntimeError, ValueError) as exc:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 1

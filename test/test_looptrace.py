@@ -93,9 +93,27 @@ def test_realtime_run_reports_the_latency_legs():
     assert legs['total']['p50'] == pytest.approx(res['latency_us']['p50'], rel=0.2)
 
 
+def test_bridge_breakdown_of_the_controller_in_the_bridge_process():
+    # the reader thread reads the TLM, steps the controller, writes the CMD, and publishes after that
+    board = {'tick_t_us': [7000], 'tick_due_ns': [0], 'tick_ran_ns': [50_000], 'tick_sent_ns': [60_000],
+             'rx_arrival_ns': [30_000, 300_000]}
+    bridge = {'tlm_stamp_ns': [0], 'tlm_t_us': [7000], 'tlm_read_ns': [80_000], 'tlm_published_ns': [400_000],
+              'command_stamp_ns': [0], 'command_received_ns': [200_000], 'command_written_ns': [250_000]}
+    ctrl = {'step_stamp_ns': [0], 'step_received_ns': [100_000], 'step_sent_ns': [190_000]}
+    b = bridge_breakdown(board, bridge, ctrl, composed=True)
+    legs = {k: v['max'] for k, v in b.items() if isinstance(v, dict)}
+    assert legs == pytest.approx({'board_wake_lag': 50, 'board_tick_to_write': 10, 'port_to_bridge': 20,
+                                  'bridge_decode': 20, 'controller_compute': 90, 'bridge_check_and_write': 60,
+                                  'port_to_board': 50, 'publish_after_write': 150, 'total': 240})
+    assert sum(legs[k] for k in ('port_to_bridge', 'bridge_decode', 'controller_compute',
+                                 'bridge_check_and_write', 'port_to_board')) == pytest.approx(legs['total'])
+    assert b['command_delay_fraction'] == pytest.approx(0.24)
+
+
 @pytest.mark.ros
 @pytest.mark.timeout(120)
-def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path):
+@pytest.mark.parametrize('separate', [False, True], ids=['controller-in-bridge', 'separate-controller'])
+def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path, separate):
     # the bridge stamps in ROS time: its telemetry rows must join the controller's (they once joined
     # nothing, and every leg came out empty)
     from rfpt_bridge.fw_core import default_library_path
@@ -105,8 +123,13 @@ def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path):
     if not default_library_path().is_file():
         pytest.skip('firmware host library not built (scripts/build-firmware-host.sh)')
     res = run_closed_loop(ExperimentConfig(seconds=1.5), 'realtime', int(os.environ['ROS_DOMAIN_ID']),
-                          progress=False, plant='emulator', trace=True, log_dir=str(tmp_path))
+                          progress=False, plant='emulator', trace=True, log_dir=str(tmp_path),
+                          separate_controller=separate)
     legs = res['latency_breakdown_us']
+    assert res['controller_process'] == ('separate' if separate else 'bridge')
+    inner = (('publish_to_controller', 'controller_compute_and_publish', 'controller_to_bridge') if separate
+             else ('bridge_decode', 'controller_compute', 'publish_after_write'))
+    assert set(inner) <= set(legs)
     assert legs['total']['count'] > 500
     assert legs['total']['p50'] > 0.0
     assert legs['command_delay_fraction'] == pytest.approx(legs['total']['p50'] / 1000.0)

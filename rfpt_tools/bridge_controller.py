@@ -1,0 +1,121 @@
+"""``rfpt-bridge-controller``: the serial bridge and the controller as two nodes of one process.
+
+On the bench the loop is board → USB serial → bridge → controller → bridge → serial → board. With
+the bridge and the controller in separate processes every sample crosses DDS twice and wakes two
+more threads (the controller's loop thread, the bridge's command thread) on its way back: on this
+project's machine the command reached the board 0.55–0.85 of a period after the tick at the median
+(docs/TIMING.md, "The serial path"). Here the bridge's serial reader thread decodes the telemetry
+frame, hands the sample to the controller core in the same thread, and writes the CMD frame at
+once; only then are the joint state, the command, the reference and the internals published, so
+recording, plots and ``rfpt-run`` see the same topics as with two processes. This is the layout of
+ros2_control, whose controller manager calls the hardware's ``read()``, the controllers'
+``update()`` and the hardware's ``write()`` in one realtime thread.
+
+The two nodes keep their own names, parameters, services and diagnostics: ``/bridge`` (managed:
+configure, activate, ``~/arm``, ...; docs/BENCH.md) and ``/controller`` (``~/enable``, ``~/reset``,
+runtime retuning; docs/PARAMETERS.md). Both read the same ``--ros-args``, so give each its
+section of a parameter file (``config/bridge.yaml`` and ``config/controller.yaml`` together);
+a ``-p name:=value`` sets ``name`` on both nodes where both declare it (``joint_name``,
+``pwm_limit``, ``diagnostics_period_s``, ``loop_trace_file``).
+
+The bridge applies every rule it applies to a command from ``rfpt/command`` (finite, within
+``pwm_limit``, answering the newest telemetry of this session, not stale, link up;
+:meth:`rfpt_bridge.bridge_node.BridgeNode.forward_command`), and the controller applies every rule
+it applies to a ``joint_states`` message (joint name, stamp stream, plausibility;
+:meth:`rfpt_controller.controller_node.ControllerNode.answer`). ``rfpt-run --plant serial|emulator``
+runs this process unless ``--separate-controller``.
+
+Run: ``rfpt-bridge-controller --ros-args --params-file config/bridge.yaml --params-file
+config/controller.yaml -p port:=/dev/serial/by-id/usb-Teensyduino_...``
+"""
+from __future__ import annotations
+
+import sys
+from types import SimpleNamespace
+from typing import List, Mapping, Optional, Sequence
+
+from rfpt_bridge.bridge_params import BRIDGE_PARAMS
+from rfpt_common.paramspec import to_ros_params_yaml
+from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+
+__all__ = ['InProcessController', 'bridge_section_yaml', 'bridge_controller_command', 'main']
+
+
+class InProcessController:
+    """The bridge's view of a :class:`~rfpt_controller.controller_node.ControllerNode` in its process.
+
+    Turns the telemetry frame's joint-state fields into the decoded-message shape the controller
+    takes from ``joint_states`` (one implementation of its checks and step for both layouts).
+    """
+
+    def __init__(self, node):
+        self.node = node
+
+    def answer(self, sec: int, nsec: int, names: Sequence[str], position, velocity, effort) -> Optional[float]:
+        """The PWM answering this sample, or None if the controller does not answer it."""
+        stamp = SimpleNamespace(sec=sec, nanosec=nsec)
+        msg = SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id=''), name=list(names),
+                              position=position, velocity=velocity, effort=effort)
+        return self.node.answer(msg)
+
+    def publish_pending(self) -> None:
+        """Publish the command, reference and internals of the last answer."""
+        self.node.publish_pending()
+
+
+def bridge_section_yaml(port: str, params: Optional[Mapping[str, object]] = None) -> str:
+    """The ``bridge`` section of a parameter file: the spec's defaults, ``port`` and ``params``.
+
+    Raises
+    ------
+    ParamError
+        If a parameter is invalid.
+    """
+    values = dict(params or {})
+    values['port'] = port
+    coerced = BRIDGE_PARAMS.validate(values)
+    return to_ros_params_yaml('bridge', BRIDGE_PARAMS, dict(BRIDGE_PARAMS.defaults(), **coerced))
+
+
+def bridge_controller_command(params_files: Sequence[str], extra_args: Sequence[str] = ()) -> List[str]:
+    """argv running this process with this interpreter, reading ``params_files`` (in order)."""
+    cmd = [sys.executable, '-m', 'rfpt_tools.bridge_controller', '--ros-args']
+    for path in params_files:
+        cmd += ['--params-file', str(path)]
+    return cmd + [str(a) for a in extra_args]
+
+
+def _make_nodes():
+    from rfpt_bridge.bridge_node import BridgeNode
+    from rfpt_controller.controller_node import ControllerNode
+
+    controller = ControllerNode(samples_from_topic=False)
+    try:
+        bridge = BridgeNode(controller=InProcessController(controller))
+    except BaseException:
+        controller.destroy_node()
+        raise
+    return bridge, controller
+
+
+def _on_exit(bridge) -> None:
+    from rfpt_bridge.bridge_node import disarm_at_exit
+    from rfpt_controller.controller_node import report_at_exit
+
+    disarm_at_exit(bridge)   # first: PWM 0 before anything else
+    report_at_exit(bridge.controller.node)
+
+
+def main(args=None):
+    """Entry point of ``bridge_controller`` / ``rfpt-bridge-controller``; SIGINT/SIGTERM disarm and exit."""
+    from rfpt_common.fast_loop import run_loop_node
+    from rfpt_common.node_params import handle_help
+
+    if handle_help(args, 'rfpt-bridge-controller', __doc__, (BRIDGE_PARAMS, CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS)):
+        return 0
+    return run_loop_node(_make_nodes, 'rfpt-bridge-controller', args, loop_subs=('command_sub', 'joint_state_sub'),
+                         on_exit=_on_exit, sigterm_exits=True)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

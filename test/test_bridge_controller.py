@@ -1,0 +1,247 @@
+"""The controller in the bridge's process (rfpt_tools.bridge_controller, ``rfpt-bridge-controller``).
+
+In-process: the bridge node, the controller node and the emulated board (the real firmware core on a
+pseudo-terminal) in this test's process — the CMD answering a telemetry frame is written from the
+serial reader thread before anything of that sample is published, and the topics carry what went on
+the wire. As processes over DDS: per-node parameters at start and at runtime, ``~/enable``, and
+``rfpt-run --plant emulator`` recording every topic from the one process.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from rfpt_bridge import fw_core  # noqa: E402
+
+pytestmark = [pytest.mark.ros,
+              pytest.mark.skipif(not fw_core.default_library_path().is_file(),
+                                 reason='librfpt_fw.so not built (./scripts/build-firmware-host.sh)')]
+
+
+def wait_for(cond, timeout_s, what):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+
+
+@pytest.mark.timeout(90)
+def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(tmp_path):
+    from rclpy.parameter import Parameter
+
+    from rfpt_bridge.board import BoardEmulator
+    from rfpt_bridge.bridge_node import BridgeNode
+    from rfpt_common.cdr import decode_joint_state
+    from rfpt_controller.controller_node import ControllerNode
+    from rfpt_tools.bridge_controller import InProcessController
+
+    link = str(tmp_path / 'tty')
+    emu = BoardEmulator({'spring_enabled': True}, link_path=link, log=lambda _s: None)
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    ctrl = bridge = None
+    events = []   # (what, thread ident, detail) in the order they happened
+    lock = threading.Lock()
+
+    def log(what, detail):
+        with lock:
+            events.append((what, threading.get_ident(), detail))
+
+    try:
+        emu.start()
+        ctrl = ControllerNode(samples_from_topic=False, context=ctx)
+        assert ctrl.joint_state_sub is None, 'the in-process controller must not subscribe to joint_states'
+        bridge = BridgeNode(controller=InProcessController(ctrl), context=ctx, parameter_overrides=[
+            Parameter('port', value=link), Parameter('configure_on_start', value=False),
+            Parameter('reconnect_backoff_min_s', value=0.02), Parameter('telemetry_lost_s', value=2.0)])
+        assert bridge.command_sub is None, 'with an in-process controller the bridge takes no rfpt/command'
+        send_cmd, js_publish, cmd_publish = bridge.link.send_cmd, bridge.js_pub.publish, ctrl.command_pub.publish
+
+        def logged_send(wire, seq, session):
+            log('cmd', (wire, seq))
+            return send_cmd(wire, seq, session)
+
+        def logged_js(data):
+            msg = decode_joint_state(data)
+            log('js', (msg.stamp_ns, float(msg.effort[0])))
+            return js_publish(data)
+
+        def logged_cmd(data):
+            msg = decode_joint_state(data)
+            log('command', (msg.stamp_ns, float(msg.effort[0])))
+            return cmd_publish(data)
+
+        bridge.link.send_cmd, bridge.js_pub.publish, ctrl.command_pub.publish = logged_send, logged_js, logged_cmd
+        bridge.trigger_configure()   # open the port
+        wait_for(lambda: bridge.link.session_ready, 20.0, 'a session with the board')
+        bridge.trigger_activate()    # ARM
+        # ARMED (with the first command) and the controller's command applied for a while
+        wait_for(lambda: bridge.link.state_name() == 'ARMED' and sum(e[0] == 'cmd' for e in events) > 1500,
+                 60.0, '1.5 s of commands to an ARMED board')
+    finally:
+        if bridge is not None:
+            bridge.shutdown()
+            bridge.destroy_node()
+        if ctrl is not None:
+            ctrl.destroy_node()
+        emu.stop()
+        emu.fw.close()
+        rclpy.shutdown(context=ctx)
+    with lock:
+        seen = list(events)
+    threads = {e[1] for e in seen}
+    assert threading.get_ident() not in threads and len(threads) == 1, 'not all from the serial reader thread'
+    # per sample: CMD on the wire, then its joint state, then the command topic with the same value;
+    # a command the bridge refused (link not up yet: before the first telemetry showed the session)
+    # has no CMD before it; a joint state the controller did not answer has no command after it
+    cmds = [e for e in seen if e[0] == 'cmd']
+    sent = refused = i = 0
+    while i < len(seen):
+        kinds = tuple(e[0] for e in seen[i:i + 3])
+        if kinds == ('cmd', 'js', 'command'):
+            (wire, _seq), stamp_js, (stamp_cmd, pwm) = (e[2] for e in seen[i:i + 3])
+            assert stamp_cmd == stamp_js[0] and wire == round(pwm)
+            sent += 1
+            i += 3
+        elif kinds[:2] == ('js', 'command'):
+            assert seen[i][2][0] == seen[i + 1][2][0]
+            refused += 1
+            i += 2
+        else:
+            assert kinds[0] == 'js', f'unexpected order at event {i}: {seen[i:i + 3]}'
+            i += 1
+    counts = bridge.cmd_counts
+    assert sent == len(cmds) == counts['sent'] and sent > 1500
+    assert refused == counts['received'] - counts['sent'] < 10 and counts['link_down'] == refused
+    # the board drove what the controller commanded (the echo: PWM applied during each interval)
+    assert any(w != 0 for w, _ in (e[2] for e in cmds[-500:]))
+    assert any(e[2][1] != 0.0 for e in seen[-1500:] if e[0] == 'js')
+
+
+def _start_pair(tmp_path, bridge_values, controller_values=None):
+    """Emulator + rfpt-bridge-controller processes, the bridge configured and armed at start."""
+    from rfpt_bridge.processes import start_emulator_process
+    from rfpt_common.paramspec import to_ros_params_yaml
+    from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+    from rfpt_tools.bridge_controller import bridge_controller_command, bridge_section_yaml
+
+    link = str(tmp_path / 'tty')
+    log = open(tmp_path / 'pair.log', 'w+', encoding='utf-8')
+    emu = start_emulator_process({'spring_enabled': True}, link, [], stdout=log, stderr=subprocess.STDOUT)
+    bridge_file, ctrl_file = tmp_path / 'bridge.yaml', tmp_path / 'controller.yaml'
+    bridge_file.write_text(bridge_section_yaml(link, bridge_values))
+    values = dict(CONTROLLER_PARAMS.defaults())
+    values.update(CONTROLLER_NODE_PARAMS.defaults())
+    values.update(controller_values or {})
+    ctrl_file.write_text(to_ros_params_yaml('controller', CONTROLLER_PARAMS, values)
+                         + to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, values).split('  ros__parameters:\n', 1)[1])
+    proc = subprocess.Popen(bridge_controller_command([str(ctrl_file), str(bridge_file)]), stdout=log,
+                            stderr=subprocess.STDOUT)
+    return emu, proc, log
+
+
+def _stop(proc, sig):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.timeout(120)
+def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_path):
+    import signal
+
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+
+    from rfpt_common.contract import COMMAND, JOINT_STATES
+    from rfpt_tools.param_tool import ParamTool
+
+    # the same name in both sections: each node must get its own value
+    emu, proc, log = _start_pair(tmp_path, {'arm_on_start': True, 'pwm_limit': 200, 'diagnostics_period_s': 0.3},
+                                 {'pwm_limit': 180.0, 'diagnostics_period_s': 0.7})
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bridge_controller_test', context=ctx)
+    samples, commands = [], []
+    node.create_subscription(JointState, JOINT_STATES.name, lambda m: samples.append(float(m.effort[0])),
+                             JOINT_STATES.sub_qos.profile)
+    node.create_subscription(JointState, COMMAND.name, lambda m: commands.append(float(m.effort[0])),
+                             COMMAND.sub_qos.profile)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        wait_for(lambda: len(commands) > 300 and any(c != 0.0 for c in commands[-100:]), 60.0,
+                 'the controller running the motor')
+        pnode = rclpy.create_node('bridge_controller_test_params', context=ctx)
+        pexec = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        bridge, ctrl = (ParamTool(pnode, name, 10.0, executor=pexec) for name in ('/bridge', '/controller'))
+        assert bridge.get(['pwm_limit', 'diagnostics_period_s']) == {'pwm_limit': 200, 'diagnostics_period_s': 0.3}
+        assert ctrl.get(['pwm_limit', 'diagnostics_period_s']) == {'pwm_limit': 180.0, 'diagnostics_period_s': 0.7}
+        # runtime retuning of the controller in the bridge's process: a valid value applies, a bad
+        # one is refused with its reason and the old value kept
+        assert ctrl.set('lambda_per_s', 12.0) == (True, '')
+        ok, reason = ctrl.set('lambda_per_s', -1.0)
+        assert not ok and 'lambda_per_s' in reason
+        assert ctrl.get(['lambda_per_s']) == {'lambda_per_s': 12.0}
+        ok, reason = bridge.set('pwm_limit', 100000)
+        assert not ok and bridge.get(['pwm_limit']) == {'pwm_limit': 200}
+        # ~/enable false: the controller answers 0 and the board drives 0
+        client = node.create_client(SetBool, '/controller/enable')
+        assert client.wait_for_service(timeout_sec=10.0)
+        res = client.call(SetBool.Request(data=False), timeout_sec=10.0)
+        assert res is not None and res.success
+        n = len(samples)
+        wait_for(lambda: len(samples) > n + 200, 10.0, 'joint states after disabling')
+        assert all(s == 0.0 for s in samples[-100:]) and all(c == 0.0 for c in commands[-100:])
+        assert proc.poll() is None
+    except AssertionError:
+        log.flush()
+        log.seek(0)
+        print(log.read()[-4000:])
+        raise
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        _stop(proc, signal.SIGINT)
+        _stop(emu, signal.SIGTERM)
+        log.close()
+    assert proc.returncode == 0
+
+
+@pytest.mark.timeout(150)
+def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_tools.run import run_closed_loop
+
+    cfg = ExperimentConfig(seconds=1.5)
+    cfg.plant['spring_enabled'] = True
+    path = str(tmp_path / 'emu.mcap')
+    res = run_closed_loop(cfg, 'realtime', int(os.environ['ROS_DOMAIN_ID']), progress=False, plant='emulator',
+                          record=path, log_dir=str(tmp_path / 'logs'))
+    assert res['controller_process'] == 'bridge'
+    with AnyReader([__import__('pathlib').Path(path)]) as reader:   # an independent reader
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        conns = [c for c in reader.connections if c.topic == '/rfpt/command']
+        pwms = [float(reader.deserialize(raw, c.msgtype).effort[0]) for c, _, raw in reader.messages(connections=conns)]
+    steps = res['steps_run']
+    assert any(p != 0.0 for p in pwms)
+    for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
+        assert counts.get(topic, 0) >= 0.9 * steps, (topic, counts, steps)
+    assert res['link']['cmd_sent'] >= 0.9 * steps and res['link']['latched_faults_seen'] == 'none'
