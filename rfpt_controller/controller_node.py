@@ -73,7 +73,9 @@ class ControllerNode(Node):
                                                    raw=True) if samples_from_topic else None)
         self._command_pending = False   # answer(): the command is published by publish_pending()
         self._last_pwm = 0.0
-        self.lock = threading.Lock()  # core state: loop thread vs. services/timers on the executor
+        # core state: loop thread vs. services/timers on the executor (re-entrant: the loop thread
+        # publishes diagnostics, which run the watchdog check, while holding it)
+        self.lock = threading.RLock()
         self.create_service(SetBool, '~/enable', self.enable_callback)
         self.create_service(Trigger, '~/reset', self.reset_callback)
         # wall-clock (steady) timers: with use_sim_time (lockstep) ROS time stops with the sim, and the
@@ -81,7 +83,10 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._system_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.diag_timer = self.create_timer(values['diagnostics_period_s'], self.diagnostics_callback, clock=steady)
-        self.watchdog_timer = self.create_timer(min(0.01, self.timeout_s / 2), self.watchdog_callback, clock=steady)
+        # the stale-sample watchdog runs in the loop thread (run(): it wakes at the deadline) and, as a
+        # backstop, with the diagnostics: a 10 ms rclpy timer cost ~0.5 ms of executor CPU per wake here,
+        # 5 % of a core, and held the GIL the loop thread needed (docs/TIMING.md, "The controller in
+        # the bridge's process")
 
         # loop messages are encoded to exact CDR directly (rfpt_common.cdr, ~4 µs) and published raw
         self._cmd_bytes = b''
@@ -112,10 +117,15 @@ class ControllerNode(Node):
         wall_ns = time.time_ns
         side_delay_s = self.side_delay_s
         while rclpy.ok(context=self.context):
-            data = take(side_delay_s if self._side else 0.05)
+            wait_s = side_delay_s if self._side else 0.05
+            if self._last_answer is not None and not self._stale:
+                # wake at the stale deadline at the latest
+                wait_s = min(wait_s, max(self._last_answer + self.timeout_s - time.monotonic(), 0.0) + 1e-4)
+            data = take(wait_s)
             if data is None:
                 if self._side:
                     self._publish_side()
+                self.watchdog_callback()
                 continue
             self._received_ns = wall_ns()
             t0 = clock()
@@ -123,10 +133,11 @@ class ControllerNode(Node):
                 msg = decode_joint_state(data)
             except CdrError:
                 self.counts['malformed'] += 1
-                continue
-            with lock:
-                self.joint_state_callback(msg)
-            self._account_step(t0, clock())
+            else:
+                with lock:
+                    self.joint_state_callback(msg)
+                self._account_step(t0, clock())
+            self.watchdog_callback()   # a stream of refused samples goes stale too (cheap check)
 
     def _account_step(self, t0: float, t1: float) -> None:
         """Loop health: compute time per step and the largest gap between joint states [perf_counter s]."""
@@ -288,11 +299,15 @@ class ControllerNode(Node):
         self.get_logger().info(f'applied parameter change at step {self.core.k}: {changes}')
 
     def watchdog_callback(self) -> None:
-        """No command produced within the timeout (no joint state, or none acceptable): PWM 0, WARN."""
-        if self._last_answer is None or self._stale:
+        """No command produced within the timeout (no joint state, or none acceptable): PWM 0, WARN.
+
+        Called by the loop thread after every wait (it waits no longer than the deadline) and by
+        the diagnostics timer (the backstop, and the only caller when the samples come in-process).
+        """
+        if self._last_answer is None or self._stale or time.monotonic() - self._last_answer <= self.timeout_s:
             return
         with self.lock:
-            if time.monotonic() - self._last_answer > self.timeout_s:
+            if not self._stale and time.monotonic() - self._last_answer > self.timeout_s:
                 self._go_stale()
 
     def _go_stale(self) -> None:
@@ -340,6 +355,10 @@ class ControllerNode(Node):
 
     def diagnostics_callback(self) -> None:
         """Publish the loop status on /diagnostics."""
+        if not self._stale and self._last_answer is not None:
+            self.watchdog_callback()   # goes stale if no answer for the timeout, and publishes then
+            if self._stale:
+                return
         core = self.core
         st = DiagnosticStatus(name=diagnostic_status_name(self, 'loop'), hardware_id='rfpt_testbench')
         if core.status == STATUS_BAD_MEASUREMENT:

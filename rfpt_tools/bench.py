@@ -182,8 +182,10 @@ def bench_realtime(seconds: float, domain_id: int) -> dict:
 
 
 def bench_emulator(seconds: float, domain_id: int) -> dict:
-    """(g) emulated board + bridge in real time, then the realtime simulator and lockstep of the
-    same configuration (peers: the serial path's target and its reference)."""
+    """(g) emulated board + bridge with the controller in its process (``rfpt-bridge-controller``)
+    in real time, then the same with the controller in its own process, the realtime simulator and
+    lockstep of the same configuration (peers: the two-process layout, the serial path's target
+    and its reference)."""
     from rfpt_sim.experiment import ExperimentConfig
     from rfpt_tools.run import run_closed_loop
 
@@ -195,6 +197,9 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
 
     load = [os.getloadavg()[0]]
     rt = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True)
+    load.append(os.getloadavg()[0])
+    sep = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True,
+                          separate_controller=True)
     load.append(os.getloadavg()[0])
     sim = run_closed_loop(config(), 'realtime', domain_id, progress=False)
     load.append(os.getloadavg()[0])
@@ -209,6 +214,11 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
         'bridge_cmd_latency_us': rt['latency_us'], 'deadline_misses': rt['deadline_misses'],
         'miss_ratio': rt['miss_ratio'], 'e_max': rt['e_max'], 'mu_e': rt['mu_e'],
         'latched_faults_seen': rt['link'].get('latched_faults_seen'),
+        'separate_controller': {'e_max': sep['e_max'], 'mu_e': sep['mu_e'],
+                                'command_delay_fraction': sep['command_delay_fraction'],
+                                'latency_us': {k: sep['latency_breakdown_us']['total'][k] for k in ('p50', 'p99', 'max')},
+                                'latched_faults_seen': sep['link'].get('latched_faults_seen'),
+                                'e_max_ratio': sep['e_max'] / ls['e_max']},
         'sim_realtime': {'e_max': sim['e_max'], 'mu_e': sim['mu_e'],
                          'command_delay_fraction': sim['command_delay_fraction'],
                          'latency_us': sim['latency_us'], 'miss_ratio': sim['miss_ratio']},
@@ -308,7 +318,8 @@ def main(args=None) -> int:
         from rfpt_bridge.fw_core import default_library_path
 
         if default_library_path().is_file():
-            log(f'[bench] (g) emulated board + bridge, realtime {ns.emulator_seconds:g} s, then the realtime sim and lockstep ...')
+            log(f'[bench] (g) emulated board + bridge(+controller), realtime {ns.emulator_seconds:g} s, then the '
+                'two-process layout, the realtime sim and lockstep ...')
             out.update(bench_emulator(ns.emulator_seconds, ns.domain_id))
         else:
             log('[bench] (g) skipped: librfpt_fw.so not built (scripts/build-firmware-host.sh)')

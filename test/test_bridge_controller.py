@@ -135,7 +135,6 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
 
     link = str(tmp_path / 'tty')
     log = open(tmp_path / 'pair.log', 'w+', encoding='utf-8')
-    emu = start_emulator_process({'spring_enabled': True}, link, [], stdout=log, stderr=subprocess.STDOUT)
     bridge_file, ctrl_file = tmp_path / 'bridge.yaml', tmp_path / 'controller.yaml'
     bridge_file.write_text(bridge_section_yaml(link, bridge_values))
     values = dict(CONTROLLER_PARAMS.defaults())
@@ -143,8 +142,14 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
     values.update(controller_values or {})
     ctrl_file.write_text(to_ros_params_yaml('controller', CONTROLLER_PARAMS, values)
                          + to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, values).split('  ros__parameters:\n', 1)[1])
-    proc = subprocess.Popen(bridge_controller_command([str(ctrl_file), str(bridge_file)]), stdout=log,
-                            stderr=subprocess.STDOUT)
+    emu = start_emulator_process({'spring_enabled': True}, link, [], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        proc = subprocess.Popen(bridge_controller_command([str(ctrl_file), str(bridge_file)]), stdout=log,
+                                stderr=subprocess.STDOUT)
+    except BaseException:
+        emu.kill()
+        emu.wait()
+        raise
     return emu, proc, log
 
 

@@ -243,6 +243,41 @@ def test_realtime_clock_waits_for_the_first_command(tmp_path):
     assert res['retries'] > 10 and 'no controller answered' in res['failed'], out
 
 
+def test_controller_commands_zero_within_the_timeout_after_silence_and_after_refused_samples(probe):
+    """The stale watchdog (in the loop thread since it stopped being a 10 ms timer): silence, and a
+    stream of samples it refuses, each end in a PWM-0 command about ``joint_state_timeout_s`` after
+    the last answer — not at the next diagnostics (here 5 s)."""
+    ctrl = start('rfpt_controller.controller_node', '-p', 'joint_state_timeout_s:=0.1',
+                 '-p', 'diagnostics_period_s:=5.0')
+    try:
+        probe.wait_for_controller()
+        zeros = []
+        probe.node.create_subscription(JointState, 'rfpt/command', lambda m: zeros.append(time.monotonic())
+                                       if m.effort[0] == 0.0 and stamp_to_ns(m.header.stamp) > 10 ** 18 else None,
+                                       LOOP_QOS)
+        for case in ('silence', 'refused'):
+            base = (1 if case == 'silence' else 2) * 10 ** 12
+            for k in range(20):
+                probe.send(base + k * 1_000_000, 0.01 * k, 0.0)
+            t_last = time.monotonic()
+            n = len(zeros)
+            if case == 'refused':   # another joint's states at 1 kHz: received, never answered
+                msg = JointState(name=['elbow'], position=[0.0], effort=[0.0])
+                end = t_last + 0.6
+                while time.monotonic() < end and len(zeros) == n:
+                    msg.header.stamp = ns_to_time(base + 10 ** 9)
+                    probe.js_pub.publish(msg)
+                    probe.executor.spin_once(timeout_sec=0.001)
+            else:
+                probe.spin_until(lambda: len(zeros) > n, 1.0)
+            assert len(zeros) > n, f'{case}: no PWM-0 command within 0.6 s'
+            # t_last is when this process had the last answer: the controller sent it a bit earlier
+            assert 0.05 < zeros[n] - t_last < 0.45, (case, zeros[n] - t_last)
+    finally:
+        out = stop(ctrl)
+    assert ctrl.returncode == 0 and "'stale_events': 2" in out and 'no acceptable joint state for 100 ms' in out, out
+
+
 def test_stale_zero_command_never_answers_a_sim_time_step():
     """Under use_sim_time (lockstep) the watchdog's PWM-0 command is stamped with the system clock:
     stamped with ROS time it would carry the stamp of the step in progress, and a lockstep sim
