@@ -283,12 +283,12 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
         if composed:   # one process: bridge + controller (rfpt_tools.bridge_controller)
             sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
                                      bench, logs if trace else '', controller_params=params)
-            ctrl, ctrl_log_name = sim, sim_log.name
+            ctrl, ctrl_log_name, ctrl_what = sim, sim_log.name, 'bridge + controller process'
         else:
             ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
                                      params] + bench + sim_time, env=env, stdout=ctrl_log, stderr=subprocess.STDOUT,
                                     preexec_fn=die_with_parent)
-            ctrl_log_name = ctrl_log.name
+            ctrl_log_name, ctrl_what = ctrl_log.name, 'controller'
         if record:
             meta = os.path.join(tmp, 'run-parameters.json')
             with open(meta, 'w', encoding='utf-8') as fh:
@@ -311,7 +311,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
             if ctrl.poll() is not None:
                 ctrl_log.flush()
                 sim_log.flush()
-                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log_name)
+                raise _failed(f'{ctrl_what} exited with {ctrl.returncode}', ctrl_log_name)
             if time.monotonic() > match_deadline:
                 raise RuntimeError('controller did not come up within 30 s')
             time.sleep(0.05)
@@ -341,7 +341,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
             if ctrl.poll() is not None:
                 ctrl_log.flush()
                 sim_log.flush()
-                raise _failed(f'controller exited with {ctrl.returncode}', ctrl_log_name)
+                raise _failed(f'{ctrl_what} exited with {ctrl.returncode}', ctrl_log_name)
             if now - t0 > timeout_s:
                 raise RuntimeError(f'run did not finish within {timeout_s:.0f} s; see {sim_log.name}')
             if progress and now - last_print >= 2.0:
