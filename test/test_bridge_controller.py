@@ -180,8 +180,15 @@ def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_
     rclpy.init(context=ctx)
     node = rclpy.create_node('bridge_controller_test', context=ctx)
     samples, commands = [], []
-    node.create_subscription(JointState, JOINT_STATES.name, lambda m: samples.append(float(m.effort[0])),
-                             JOINT_STATES.sub_qos.profile)
+    foreign = {'on': False}
+    foreign_pub = node.create_publisher(JointState, COMMAND.name, COMMAND.pub_qos.profile)
+
+    def on_sample(msg):
+        samples.append(float(msg.effort[0]))
+        if foreign['on']:   # another client answering every sample with PWM 200, stamps and all
+            foreign_pub.publish(JointState(header=msg.header, name=['motor'], effort=[200.0]))
+
+    node.create_subscription(JointState, JOINT_STATES.name, on_sample, JOINT_STATES.sub_qos.profile)
     node.create_subscription(JointState, COMMAND.name, lambda m: commands.append(float(m.effort[0])),
                              COMMAND.sub_qos.profile)
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
@@ -212,6 +219,13 @@ def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_
         n = len(samples)
         wait_for(lambda: len(samples) > n + 200, 10.0, 'joint states after disabling')
         assert all(s == 0.0 for s in samples[-100:]) and all(c == 0.0 for c in commands[-100:])
+        # the one process takes no commands from rfpt/command: another client's answers, however
+        # well stamped, never reach the board
+        foreign['on'] = True
+        n = len(samples)
+        wait_for(lambda: len(samples) > n + 500, 10.0, 'joint states while another client answers them')
+        foreign['on'] = False
+        assert all(s == 0.0 for s in samples[n:]), 'a foreign command reached the board'
         assert proc.poll() is None
     except AssertionError:
         log.flush()
