@@ -103,9 +103,10 @@ class BridgeNode(LifecycleNode):
     def __init__(self, controller=None, **kwargs):
         """``controller``: a controller in this process that answers each telemetry frame on the
         reader thread, in place of commands from ``rfpt/command`` (``rfpt-bridge-controller``,
-        rfpt_tools/bridge_controller.py). It has ``answer(sec, nsec, names, position, velocity,
-        effort)`` → PWM or None (the joint state's fields) and ``publish_pending()`` (its topics,
-        called after the CMD is written). Other keywords go to :class:`rclpy.lifecycle.LifecycleNode`."""
+        rfpt_tools/bridge_controller.py): an object with ``answer(sec, nsec, names, position,
+        velocity, effort)`` → PWM or None (the joint state's fields) and ``publish_pending()`` (its
+        topics, called after the CMD is written), as :class:`rfpt_controller.controller_node.ControllerNode`
+        has. Other keywords go to :class:`rclpy.lifecycle.LifecycleNode`."""
         super().__init__('bridge', **kwargs)
         self.controller = controller
         values = declare_tables(self, (BRIDGE_PARAMS,))
@@ -240,11 +241,13 @@ class BridgeNode(LifecycleNode):
     def telemetry_callback(self, tlm: protocol.Telemetry, stamp_ns: int, arrival_ns: int) -> None:
         """Publish the joint state of one TLM frame and remember its stamp → seq."""
         ros_stamp_ns = self._ros_stamp_ns(stamp_ns)
-        with self._stamps_lock:
-            stamps = self._stamps
-            stamps[ros_stamp_ns] = (tlm.seq, arrival_ns, tlm.session)
-            while len(stamps) > self._stamp_map_size:
-                stamps.popitem(last=False)
+        controller = self.controller
+        if controller is None:   # commands come from rfpt/command: remember which TLM each stamp is
+            with self._stamps_lock:
+                stamps = self._stamps
+                stamps[ros_stamp_ns] = (tlm.seq, arrival_ns, tlm.session)
+                while len(stamps) > self._stamp_map_size:
+                    stamps.popitem(last=False)
         self.faults_seen |= tlm.fault_bits & int(protocol.LATCHING_FAULTS)
         self.last_mcu_t_us = tlm.t_us
         if self.duration_ns and stamp_ns >= self.duration_ns:
@@ -252,12 +255,12 @@ class BridgeNode(LifecycleNode):
             return
         sec, nsec = divmod(ros_stamp_ns, 1_000_000_000)
         fields = tlm_joint_state(tlm, self._q0, self._rad_per_count)
-        controller = self.controller
         if controller is not None:
             # in-process controller: the CMD goes on the wire before anything is published
             pwm = controller.answer(sec, nsec, self._names, *fields)
             if pwm is not None:
-                self.forward_command(self._names, (pwm,), ros_stamp_ns, time.monotonic_ns())
+                self.forward_command(self._names, (pwm,), ros_stamp_ns, time.monotonic_ns(),
+                                     (tlm.seq, arrival_ns, tlm.session))
         data = encode_joint_state_fields(sec, nsec, '', self._names, *fields)
         try:
             self.js_pub.publish(data)
@@ -311,11 +314,13 @@ class BridgeNode(LifecycleNode):
         """Validate one command (a decoded JointState), match it to its telemetry frame, send it."""
         self.forward_command(msg.name, msg.effort, stamp_to_ns(msg.header.stamp), time.monotonic_ns())
 
-    def forward_command(self, names, effort, stamp: int, now: int) -> None:
+    def forward_command(self, names, effort, stamp: int, now: int, answers=None) -> None:
         """Validate one command, match it to its telemetry frame by ``stamp`` [ns], send it.
 
         The one rule for commands from ``rfpt/command`` and from an in-process controller (both
-        threads take it; ``now``: host monotonic time it was received [ns]).
+        threads take it; ``now``: host monotonic time it was received [ns]). ``answers``: the
+        telemetry frame's ``(seq, arrival_ns, session)`` when the caller knows it (the in-process
+        controller answers the frame in hand), else looked up by ``stamp``.
         """
         c = self.cmd_counts
         c['received'] += 1
@@ -339,8 +344,10 @@ class BridgeNode(LifecycleNode):
             self._warn_throttled('range', f'refused command {x!r}: |pwm| > pwm_limit '
                                           f'{self.pwm_limit}: not sent')
             return
-        with self._stamps_lock:
-            entry = self._stamps.get(stamp)
+        entry = answers
+        if entry is None:
+            with self._stamps_lock:
+                entry = self._stamps.get(stamp)
         if entry is None:
             c['unmatched'] += 1
             return

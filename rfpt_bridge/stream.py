@@ -11,8 +11,8 @@ from typing import Dict, List, Optional, Tuple
 
 from rfpt_bridge.framing import (DELIM, HOST_VERSIONS, MAX_ENCODED_SIZE, PROTOCOL_VERSION, PWM_MAX, SEQ_HALF_RANGE,
                                  SEQ_MODULUS, FrameError)
-from rfpt_bridge.frames import (Arm, Cmd, Direction, Disarm, Frame, Hello, Ping, as_float, as_int, check_range,
-                                decode_encoded, encode_frame, uint)
+from rfpt_bridge.frames import (Arm, Direction, Disarm, Frame, Hello, Ping, as_float, as_int, check_range,
+                                decode_encoded, encode_cmd, encode_frame, uint)
 
 __all__ = ['FrameDecoder', 'seq_delta', 'seq_newer', 'SeqVerdict', 'SequenceTracker', 'HostSession', 'pwm_to_wire']
 
@@ -337,9 +337,9 @@ class HostSession:
         ValueError
             For a non-finite, non-integral or out-of-i16 ``pwm`` (the seq is not consumed).
         """
-        frame = Cmd(self.session, self.next_seq, pwm, answers_seq)
+        wire = encode_cmd(self.session, self.next_seq, pwm, answers_seq, self.version)
         self._take()
-        return encode_frame(frame, self.version)
+        return wire
 
     def ping(self, data: bytes = b'') -> bytes:
         """Wire bytes of a PING carrying ``data`` (<= 54 B)."""

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
-from rfpt_common.contract import COMMAND, DIAGNOSTICS, INTERNALS, JOINT_STATES, REFERENCE, REFERENCE_LABELS, stamp_to_ns
+from rfpt_common.contract import COMMAND, DIAGNOSTICS, INTERNALS, JOINT_STATES, REFERENCE, REFERENCE_LABELS
 
 from rfpt_controller.controller import STATUS_BAD_MEASUREMENT, RfptController
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
@@ -148,30 +148,33 @@ class ControllerNode(Node):
             timing['max_gap_ms'] = max(timing['max_gap_ms'], (t0 - self._last_step_t0) * 1e3)
         self._last_step_t0 = t0
 
-    def answer(self, msg):
+    def answer(self, sec: int, nsec: int, names, position, velocity, effort):
         """One sample handed over in-process (``samples_from_topic=False``): the command answering it.
 
-        The same checks and step as a ``joint_states`` message (:meth:`joint_state_callback`), but
-        nothing is published yet, so the caller can put the command on the wire first; it then calls
-        :meth:`publish_pending` (command, reference, internals: for recording and plots).
+        The same checks and step as a ``joint_states`` message with these fields
+        (:meth:`joint_state_callback`), but nothing is published yet, so the caller can put the
+        command on the wire first; it then calls :meth:`publish_pending` (command, reference,
+        internals: for recording and plots). This is the interface
+        :class:`rfpt_bridge.bridge_node.BridgeNode` takes as its ``controller``.
 
         Parameters
         ----------
-        msg
-            A decoded JointState (``header.stamp.sec/nanosec``, ``name``, ``position``, ``velocity``,
-            ``effort``), as :func:`rfpt_common.cdr.decode_joint_state` returns.
+        sec, nsec : int
+            The sample's stamp (``header.stamp``).
+        names, position, velocity, effort : sequence
+            The JointState fields (``velocity`` may be empty).
 
         Returns
         -------
         float or None
-            The PWM answering ``msg``, or None if it is not answered (refused stamp or joint, a
+            The PWM answering the sample, or None if it is not answered (refused stamp or joint, a
             duplicate: the caller has sent that answer already).
         """
         self._received_ns = time.time_ns()
         t0 = time.perf_counter()
         with self.lock:
             steps = self.counts['steps']
-            self.joint_state_callback(msg, publish=False)
+            self._on_sample(sec, nsec, names, position, velocity, effort, False)
             pwm = self._last_pwm if self.counts['steps'] != steps else None
         self._account_step(t0, time.perf_counter())
         return pwm
@@ -188,6 +191,12 @@ class ControllerNode(Node):
         """Compute and publish the command answering ``msg`` (a decoded JointState).
 
         ``publish=False`` (:meth:`answer`): compute only; :meth:`publish_pending` publishes.
+        """
+        stamp = msg.header.stamp
+        self._on_sample(stamp.sec, stamp.nanosec, msg.name, msg.position, msg.velocity, msg.effort, publish)
+
+    def _on_sample(self, sec: int, nsec: int, names, position, velocity, effort, publish: bool) -> None:
+        """One joint state's fields (``names``, ``position``, ``velocity``, ``effort`` as in the message).
 
         Only the entry named ``joint_name`` is used; a message without it is refused (counted as
         ``wrong_joint``). The stamp must fit the stream (:class:`~.stampguard.StampGuard` on this
@@ -202,11 +211,11 @@ class ControllerNode(Node):
         if changes:   # before the name check: a new joint_name applies to this very message
             self._apply_changes(changes)
         try:
-            idx = msg.name.index(self.joint_name)
+            idx = names.index(self.joint_name)
         except ValueError:
             self.counts['wrong_joint'] += 1
             return
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+        stamp_ns = sec * 1_000_000_000 + nsec   # rfpt_common.contract.stamp_to_ns
         guard = self.guard
         last_stamp, last_mono = guard.last_stamp_ns, guard.last_mono_ns
         verdict = guard.check(stamp_ns, mono_ns)
@@ -240,16 +249,15 @@ class ControllerNode(Node):
             self._stale = False
             self.get_logger().info('joint states resumed')
         try:
-            q = float(msg.position[idx])
-            applied = float(msg.effort[idx]) if len(msg.effort) > idx else 0.0
+            q = float(position[idx])
+            applied = float(effort[idx]) if len(effort) > idx else 0.0
             # edge-timed velocity, if the plant side measures one (model_signal = edge_velocity)
-            velocity = float(msg.velocity[idx]) if len(msg.velocity) > idx else math.nan
+            velocity = float(velocity[idx]) if len(velocity) > idx else math.nan
         except IndexError:
             self.counts['malformed'] += 1
             q, applied, velocity = math.nan, 0.0, math.nan
         core = self.core
         pwm = core.step(self._last_rel_ns * 1e-9, q, applied, velocity)
-        sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
         self._cmd_bytes = encode_joint_state_fields(sec, nsec, '', self._names, _EMPTY, _EMPTY, [pwm])
         self._last_pwm = pwm
         if publish:

@@ -31,36 +31,13 @@ config/controller.yaml -p port:=/dev/serial/by-id/usb-Teensyduino_...``
 from __future__ import annotations
 
 import sys
-from types import SimpleNamespace
 from typing import List, Mapping, Optional, Sequence
 
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 from rfpt_common.paramspec import to_ros_params_yaml
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
-__all__ = ['InProcessController', 'bridge_section_yaml', 'bridge_controller_command', 'main']
-
-
-class InProcessController:
-    """The bridge's view of a :class:`~rfpt_controller.controller_node.ControllerNode` in its process.
-
-    Turns the telemetry frame's joint-state fields into the decoded-message shape the controller
-    takes from ``joint_states`` (one implementation of its checks and step for both layouts).
-    """
-
-    def __init__(self, node):
-        self.node = node
-
-    def answer(self, sec: int, nsec: int, names: Sequence[str], position, velocity, effort) -> Optional[float]:
-        """The PWM answering this sample, or None if the controller does not answer it."""
-        stamp = SimpleNamespace(sec=sec, nanosec=nsec)
-        msg = SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id=''), name=list(names),
-                              position=position, velocity=velocity, effort=effort)
-        return self.node.answer(msg)
-
-    def publish_pending(self) -> None:
-        """Publish the command, reference and internals of the last answer."""
-        self.node.publish_pending()
+__all__ = ['bridge_section_yaml', 'bridge_controller_command', 'main']
 
 
 def bridge_section_yaml(port: str, params: Optional[Mapping[str, object]] = None) -> str:
@@ -91,7 +68,7 @@ def _make_nodes():
 
     controller = ControllerNode(samples_from_topic=False)
     try:
-        bridge = BridgeNode(controller=InProcessController(controller))
+        bridge = BridgeNode(controller=controller)
     except BaseException:
         controller.destroy_node()
         raise
@@ -103,7 +80,7 @@ def _on_exit(bridge) -> None:
     from rfpt_controller.controller_node import report_at_exit
 
     disarm_at_exit(bridge)   # first: PWM 0 before anything else
-    report_at_exit(bridge.controller.node)
+    report_at_exit(bridge.controller)
 
 
 def main(args=None):

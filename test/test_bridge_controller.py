@@ -41,7 +41,6 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
     from rfpt_bridge.bridge_node import BridgeNode
     from rfpt_common.cdr import decode_joint_state
     from rfpt_controller.controller_node import ControllerNode
-    from rfpt_tools.bridge_controller import InProcessController
 
     link = str(tmp_path / 'tty')
     emu = BoardEmulator({'spring_enabled': True}, link_path=link, log=lambda _s: None)
@@ -59,7 +58,7 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
         emu.start()
         ctrl = ControllerNode(samples_from_topic=False, context=ctx)
         assert ctrl.joint_state_sub is None, 'the in-process controller must not subscribe to joint_states'
-        bridge = BridgeNode(controller=InProcessController(ctrl), context=ctx, parameter_overrides=[
+        bridge = BridgeNode(controller=ctrl, context=ctx, parameter_overrides=[
             Parameter('port', value=link), Parameter('configure_on_start', value=False),
             Parameter('reconnect_backoff_min_s', value=0.02), Parameter('telemetry_lost_s', value=2.0)])
         assert bridge.command_sub is None, 'with an in-process controller the bridge takes no rfpt/command'

@@ -495,6 +495,28 @@ def test_cmd_refuses_bad_pwm(bad):
     assert hs.next_seq == 0  # nothing consumed, nothing encoded
 
 
+def test_the_cmd_fast_path_builds_the_frame_object_path_bytes():
+    # HostSession.cmd builds CMD bytes without the frame object: byte for byte the same, and the
+    # same refusals, over seeded random fields, the field limits and both host versions
+    import random
+
+    rng = random.Random(11)
+    cases = [(1, 0, -32768, 0), (0xFFFF, 0xFFFF, 32767, 0xFFFF), (0x4242, 255, 0, 254)]
+    cases += [(rng.randrange(1, 1 << 16), rng.randrange(1 << 16), rng.randrange(-32768, 32768),
+               rng.randrange(1 << 16)) for _ in range(2000)]
+    for version in protocol.HOST_VERSIONS:
+        for session, seq, pwm, answers in cases:
+            assert protocol.encode_cmd(session, seq, pwm, answers, version) == \
+                protocol.encode_frame(protocol.Cmd(session, seq, pwm, answers), version)
+    for bad in ((1, 0, 1.5, 0), (1, 0, math.nan, 0), (1, 1 << 16, 0, 0), (1, 0, 0, -1), (-1, 0, 0, 0)):
+        with pytest.raises(ValueError):
+            protocol.Cmd(*bad)
+        with pytest.raises(ValueError):
+            protocol.encode_cmd(*bad)
+    with pytest.raises(ValueError):
+        protocol.encode_cmd(1, 0, 0, 0, version=1)
+
+
 def test_cmd_accepts_integral_values():
     np = pytest.importorskip('numpy')
     assert protocol.Cmd(1, 0, 12.0, 0).pwm == 12
