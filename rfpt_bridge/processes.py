@@ -15,7 +15,7 @@ from rfpt_sim.params import PLANT_PARAMS
 
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
 
-__all__ = ['bridge_command', 'start_bridge_process', 'emulator_command', 'wait_for_port', 'start_emulator_process']
+__all__ = ['bridge_values', 'bridge_command', 'start_bridge_process', 'emulator_command', 'wait_for_port', 'start_emulator_process']
 
 
 def _param_text(value: object) -> str:
@@ -25,6 +25,21 @@ def _param_text(value: object) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
+
+
+def bridge_values(port: str, params: Optional[Mapping[str, object]] = None) -> dict:
+    """``params`` and ``port`` validated against ``BRIDGE_PARAMS`` and coerced to the spec's types
+    (a numpy scalar becomes a float); only the names given.
+
+    Raises
+    ------
+    ParamError
+        If a parameter is invalid.
+    """
+    values = dict(params or {})
+    values['port'] = port
+    coerced = BRIDGE_PARAMS.validate(values)
+    return {name: coerced[name] for name in values}
 
 
 def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
@@ -52,12 +67,9 @@ def bridge_command(port: str, params: Optional[Mapping[str, object]] = None,
     ParamError
         If a parameter is invalid.
     """
-    values = dict(params or {})
-    values['port'] = port
-    coerced = BRIDGE_PARAMS.validate(values)  # the spec's types (a numpy scalar becomes a float)
+    coerced = bridge_values(port, params)
     cmd = [sys.executable, '-m', 'rfpt_bridge.bridge_node', '--ros-args']
-    for name in values:
-        value = coerced[name]
+    for name, value in coerced.items():
         text = "''" if value == '' else _param_text(value)  # an empty string must stay a string
         cmd += ['-p', f'{name}:={text}']
     cmd += [str(a) for a in extra_args]

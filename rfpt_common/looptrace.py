@@ -174,27 +174,17 @@ def bridge_breakdown(board: Mapping[str, np.ndarray], bridge: Mapping[str, np.nd
     read, pub = read[sel][ok], pub[sel][ok]
     rec, snt, brec, bwr, at_board = rec[ok], snt[ok], brec[ok], bwr[ok], at_board[ok]
     total = at_board - sent
-    if composed:
-        out = {'board_wake_lag': _stats_us(ran - due),
-               'board_tick_to_write': _stats_us(sent - ran),
-               'port_to_bridge': _stats_us(read - sent),
-               'bridge_decode': _stats_us(rec - read),
-               'controller_compute': _stats_us(snt - rec),
-               'bridge_check_and_write': _stats_us(bwr - snt),
-               'port_to_board': _stats_us(at_board - bwr),
-               'publish_after_write': _stats_us(pub - bwr),
-               'total': _stats_us(total)}
+    if composed:   # one thread: decode, controller step, CMD write; the publishes come after
+        middle = [('bridge_decode', rec - read), ('controller_compute', snt - rec),
+                  ('bridge_check_and_write', bwr - snt)]
     else:
-        out = {'board_wake_lag': _stats_us(ran - due),
-               'board_tick_to_write': _stats_us(sent - ran),
-               'port_to_bridge': _stats_us(read - sent),
-               'bridge_decode_and_publish': _stats_us(pub - read),
-               'publish_to_controller': _stats_us(rec - pub),
-               'controller_compute_and_publish': _stats_us(snt - rec),
-               'controller_to_bridge': _stats_us(brec - snt),
-               'bridge_check_and_write': _stats_us(bwr - brec),
-               'port_to_board': _stats_us(at_board - bwr),
-               'total': _stats_us(total)}
+        middle = [('bridge_decode_and_publish', pub - read), ('publish_to_controller', rec - pub),
+                  ('controller_compute_and_publish', snt - rec), ('controller_to_bridge', brec - snt),
+                  ('bridge_check_and_write', bwr - brec)]
+    legs = ([('board_wake_lag', ran - due), ('board_tick_to_write', sent - ran), ('port_to_bridge', read - sent)]
+            + middle + [('port_to_board', at_board - bwr)]
+            + ([('publish_after_write', pub - bwr)] if composed else []) + [('total', total)])
+    out = {name: _stats_us(delta) for name, delta in legs}
     out['command_delay_fraction'] = (float(np.percentile(total, 50)) / period_ns if total.size
                                      else float('nan'))
     out['late_ratio'] = float(np.mean(total > period_ns)) if total.size else float('nan')

@@ -34,6 +34,7 @@ import sys
 from typing import List, Mapping, Optional, Sequence
 
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
+from rfpt_bridge.processes import bridge_values
 from rfpt_common.paramspec import to_ros_params_yaml
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 
@@ -48,10 +49,7 @@ def bridge_section_yaml(port: str, params: Optional[Mapping[str, object]] = None
     ParamError
         If a parameter is invalid.
     """
-    values = dict(params or {})
-    values['port'] = port
-    coerced = BRIDGE_PARAMS.validate(values)
-    return to_ros_params_yaml('bridge', BRIDGE_PARAMS, dict(BRIDGE_PARAMS.defaults(), **coerced))
+    return to_ros_params_yaml('bridge', BRIDGE_PARAMS, dict(BRIDGE_PARAMS.defaults(), **bridge_values(port, params)))
 
 
 def bridge_controller_command(params_files: Sequence[str], extra_args: Sequence[str] = ()) -> List[str]:

@@ -19,6 +19,8 @@ import time
 
 import pytest
 
+from helpers import stop_process, wait_for  # noqa: E402
+
 rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -65,15 +67,6 @@ def ros_domain():
             os.environ[k] = v
 
 
-def _stop(proc, sig=signal.SIGINT, timeout_s=5.0):
-    if proc is None or proc.poll() is not None:
-        return
-    proc.send_signal(sig)
-    try:
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 class FakeController:
@@ -192,13 +185,6 @@ def wait_mcu_time(ctl, t_stamp_ns, seconds, timeout_s=15.0):
              f'{seconds} s of joint states')
 
 
-def wait_for(cond, timeout_s, what):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
 
 
 @pytest.fixture(scope='module')
@@ -240,8 +226,8 @@ class Rig:
         return '\n----\n'.join(out)
 
     def close(self):
-        _stop(self.bridge)
-        _stop(self.emulator, signal.SIGTERM)
+        stop_process(self.bridge)
+        stop_process(self.emulator, signal.SIGTERM)
         self.emu_log.close()
         self.bridge_log.close()
 

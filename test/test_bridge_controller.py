@@ -15,6 +15,8 @@ import time
 
 import pytest
 
+from helpers import stop_process, wait_for  # noqa: E402
+
 rclpy = pytest.importorskip('rclpy')
 
 from rfpt_bridge import fw_core  # noqa: E402
@@ -24,13 +26,6 @@ pytestmark = [pytest.mark.ros,
                                  reason='librfpt_fw.so not built (./scripts/build-firmware-host.sh)')]
 
 
-def wait_for(cond, timeout_s, what):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
 
 
 @pytest.mark.timeout(90)
@@ -152,14 +147,6 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
     return emu, proc, log
 
 
-def _stop(proc, sig):
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 @pytest.mark.timeout(120)
@@ -235,8 +222,8 @@ def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-        _stop(proc, signal.SIGINT)
-        _stop(emu, signal.SIGTERM)
+        stop_process(proc, signal.SIGINT)
+        stop_process(emu, signal.SIGTERM)
         log.close()
     assert proc.returncode == 0
 

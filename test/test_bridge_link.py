@@ -14,6 +14,8 @@ import time
 
 import pytest
 
+from helpers import wait_for  # noqa: E402
+
 from rfpt_bridge import fw_core
 from rfpt_bridge.faults import ByteFaulter
 from rfpt_common.stats import LatencyHistogram
@@ -24,13 +26,6 @@ needs_fw = pytest.mark.skipif(not fw_core.default_library_path().is_file(),
                               reason='librfpt_fw.so not built (./scripts/build-firmware-host.sh)')
 
 
-def wait_for(cond, timeout_s, what):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
 
 
 def test_byte_faulter_rates_and_seed():

@@ -14,6 +14,8 @@ import time
 import numpy as np
 import pytest
 
+from helpers import stop_process  # noqa: E402
+
 from rfpt_controller.controller import RfptController
 from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, REORDERED, RESYNC, StampGuard
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
@@ -227,15 +229,6 @@ def _start(module, *ros_args, **kw):
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
 
-def _stop(proc, sig=signal.SIGINT, timeout_s=10):
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.stdout.read() if proc.stdout else ''
 
 
 def test_far_future_stamp_does_not_wedge_the_controller(foreign):
@@ -286,7 +279,7 @@ def test_far_future_stamp_does_not_wedge_the_controller(foreign):
         q, applied = plant.measured_position_rad(), plant.applied_pwm
         assert foreign.ask(foreign.joint_state(base, q, applied)) == ref.step(0.0, q, applied)
     finally:
-        out = _stop(ctrl)
+        out = stop_process(ctrl)
     assert ctrl.returncode == 0 and 'Traceback' not in out, out
     assert 'controller stopped' in out
 
@@ -627,7 +620,7 @@ def test_recorder_refuses_a_second_runs_stamps(tmp_path, foreign):
             foreign.spin(0.001)
         rc = rec.wait(timeout=10)
     finally:
-        out = _stop(rec)
+        out = stop_process(rec)
     assert rc == 1 and 'second run' in out and 'Traceback' not in out, out
     cols = read_joint_state_columns(bag, '/joint_states')
     assert cols['stamp_ns'].size > 100 and set(cols['position'][:, 0]) == {1.0}
@@ -671,8 +664,8 @@ def test_sigstop_of_the_controller_then_sigint_and_sigterm_end_the_nodes_cleanly
         spin(2.0)
     finally:
         ctrl.send_signal(signal.SIGCONT)
-        out_ctrl = _stop(ctrl, signal.SIGINT)
-        out_sim = _stop(sim, signal.SIGTERM)
+        out_ctrl = stop_process(ctrl, signal.SIGINT)
+        out_sim = stop_process(sim, signal.SIGTERM)
         ex.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)

@@ -12,6 +12,8 @@ import time
 
 import pytest
 
+from helpers import stop_process  # noqa: E402
+
 rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -41,15 +43,6 @@ def start(module, *ros_args):
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def stop(proc, sig=signal.SIGINT):
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.stdout.read() if proc.stdout else ''
 
 
 class Probe:
@@ -128,7 +121,7 @@ def controller():
     proc = start('rfpt_controller.controller_node', '-p', 'deformation_start_step:=20',
                  '-p', 'multistep_start_step:=40', '-p', 'joint_state_timeout_s:=5.0')
     yield proc
-    stop(proc)
+    stop_process(proc)
 
 
 def test_node_matches_core_step_by_step_and_retunes_at_a_step_boundary(probe, controller):
@@ -213,7 +206,7 @@ def test_realtime_sim_zeroes_pwm_when_the_controller_stops(probe):
     try:
         assert probe.spin_until(lambda: any(abs(e[0]) > 0 for _, e in probe.joint_states if e), 30), \
             'controller never drove the plant'
-        stop(ctrl, signal.SIGKILL)
+        stop_process(ctrl, signal.SIGKILL)
         t_kill = time.monotonic()
         probe.joint_states.clear()
         # until joint states from well after the timeout have arrived (a loaded host delays them)
@@ -224,8 +217,8 @@ def test_realtime_sim_zeroes_pwm_when_the_controller_stops(probe):
         late = [pwm for dt, pwm in after if dt > 0.15]
         assert late and all(pwm == 0.0 for pwm in late)
     finally:
-        stop(ctrl, signal.SIGKILL)
-        stop(sim)
+        stop_process(ctrl, signal.SIGKILL)
+        stop_process(sim)
 
 
 def test_realtime_clock_waits_for_the_first_command(tmp_path):
@@ -236,7 +229,7 @@ def test_realtime_clock_waits_for_the_first_command(tmp_path):
     try:
         assert sim.wait(timeout=30) == 1
     finally:
-        out = stop(sim)
+        out = stop_process(sim)
     import json
     res = json.loads(summary.read_text())
     assert res['steps'] == 0 and res['deadline_misses'] == 0
@@ -274,7 +267,7 @@ def test_controller_commands_zero_within_the_timeout_after_silence_and_after_ref
             # t_last is when this process had the last answer: the controller sent it a bit earlier
             assert 0.05 < zeros[n] - t_last < 0.45, (case, zeros[n] - t_last)
     finally:
-        out = stop(ctrl)
+        out = stop_process(ctrl)
     assert ctrl.returncode == 0 and "'stale_events': 2" in out and 'no acceptable joint state for 100 ms' in out, out
 
 

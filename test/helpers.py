@@ -1,0 +1,30 @@
+"""Small helpers the integration tests share (imported as ``helpers``: pytest puts test/ on sys.path)."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+
+def wait_for(cond, timeout_s: float, what: str) -> None:
+    """Poll ``cond()`` every 10 ms until it is true; AssertionError naming ``what`` after ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+
+
+def stop_process(proc, sig=signal.SIGINT, timeout_s: float = 10.0) -> str:
+    """Stop a child this test started: ``sig``, then SIGKILL after ``timeout_s``; its piped output."""
+    if proc is None:
+        return ''
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read() if proc.stdout else ''
