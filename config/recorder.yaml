@@ -20,7 +20,7 @@
     max_queue_messages: 200000
     # Period of the /diagnostics counts [s]; float in [0.05, 60.0]
     diagnostics_period_s: 1.0
-    # Space-separated node names whose parameters are stored as MCAP metadata parameters/<node> when they appear; empty: none; any string
-    capture_parameters_from: 'controller sim'
+    # Space-separated node names whose parameters are stored as MCAP metadata parameters/<node> when they appear (a run has the sim or the bridge); empty: none; any string
+    capture_parameters_from: 'controller sim bridge'
     # Stop after this long (0: until SIGINT/SIGTERM) [s]; float in [0.0, 10000000.0]
     duration_s: 0.0

@@ -46,8 +46,9 @@ RECORDER_PARAMS = ParamTable('Recorder node (rfpt_record.recorder_node)', [
     P('max_queue_messages', int, 200_000, 'messages', 'Writer queue bound; beyond it messages are dropped '
       'and counted', min=100, max=10_000_000),
     P('diagnostics_period_s', float, 1.0, 's', 'Period of the /diagnostics counts', min=0.05, max=60.0),
-    P('capture_parameters_from', str, 'controller sim', '', 'Space-separated node names whose parameters '
-      'are stored as MCAP metadata parameters/<node> when they appear; empty: none'),
+    P('capture_parameters_from', str, 'controller sim bridge', '', 'Space-separated node names whose parameters '
+      'are stored as MCAP metadata parameters/<node> when they appear (a run has the sim or the bridge); '
+      'empty: none'),
     P('duration_s', float, 0.0, 's', 'Stop after this long (0: until SIGINT/SIGTERM)', min=0.0, max=1e7),
 ])
 

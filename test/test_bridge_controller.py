@@ -250,3 +250,10 @@ def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_p
     for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
         assert counts.get(topic, 0) >= 0.9 * steps, (topic, counts, steps)
     assert res['link']['cmd_sent'] >= 0.9 * steps and res['link']['latched_faults_seen'] == 'none'
+    # both nodes of the one process have their parameters in the file (the bridge's encoder
+    # scale is what a plant fit of a bench recording needs)
+    from rfpt_record.mcap_reader import read_metadata
+
+    meta = read_metadata(path)
+    assert meta['parameters/bridge']['counts_per_rev'] == str(cfg.plant['encoder_counts_per_rev'])
+    assert 'lambda_per_s' in meta['parameters/controller']

@@ -638,7 +638,7 @@ def test_recorder_loads_its_generated_parameter_file(tmp_path):
     """config/recorder.yaml (generated from RECORDER_PARAMS) is what `--params-file` takes."""
     text = (REPO / 'config' / 'recorder.yaml').read_text(encoding='utf-8')
     edited = (text.replace("compression: 'zstd'", "compression: 'lz4'").replace('duration_s: 0.0', 'duration_s: 0.5')
-              .replace("capture_parameters_from: 'controller sim'", "capture_parameters_from: ''"))
+              .replace("capture_parameters_from: 'controller sim bridge'", "capture_parameters_from: ''"))
     assert "compression: 'lz4'" in edited and 'duration_s: 0.5' in edited
     params = tmp_path / 'recorder.yaml'
     params.write_text(edited, encoding='utf-8')
