@@ -65,9 +65,14 @@ def ros_environment(domain_id: int | None) -> dict:
 
 
 class InternalsCollector:
-    """Collects (stamp, e) from ``rfpt/internals`` over DDS in a thread of this process."""
+    """Collects (stamp, e) from ``rfpt/internals`` over DDS in a thread of this process.
 
-    def __init__(self, reliable: bool = True, namespace: str = ''):
+    ``span_ns``: :meth:`last_value` reads the newest message stamped at most this long after the
+    first one (the run's own samples: after the run the plant side is stopped or DISARMED — the
+    board then echoes PWM 0, which would drive the delay estimate to 1); None: the newest at all.
+    """
+
+    def __init__(self, reliable: bool = True, namespace: str = '', span_ns: int | None = None):
         import rclpy
         from sensor_msgs.msg import JointState
 
@@ -85,6 +90,7 @@ class InternalsCollector:
         self.stamps: list[int] = []
         self.errors: list[float] = []
         self._last = None
+        self._span_ns = span_ns
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='collector', daemon=True)
         self._thread.start()
@@ -102,7 +108,6 @@ class InternalsCollector:
             data = take(0.05)
             if data is None:
                 continue
-            self._last = data
             if len(data) != size:
                 msg = decode_joint_state(data)
                 i = list(msg.name).index(LABEL_ERROR)
@@ -113,17 +118,20 @@ class InternalsCollector:
                     size = None
                 self.stamps.append(msg.stamp_ns)
                 self.errors.append(float(msg.position[i]))
-                continue
-            sec, nsec = stamp_at(data, 4)
-            self.stamps.append(sec * 1_000_000_000 + nsec)
-            self.errors.append(f64_at(data, off)[0])
+            else:
+                sec, nsec = stamp_at(data, 4)
+                self.stamps.append(sec * 1_000_000_000 + nsec)
+                self.errors.append(f64_at(data, off)[0])
+            if self._span_ns is None or self.stamps[-1] - self.stamps[0] <= self._span_ns:
+                self._last = data
 
     def count(self) -> int:
         """Messages received so far."""
         return len(self.stamps)
 
     def last_value(self, label: str) -> float | None:
-        """The labelled internal of the newest message (None if none arrived or no such label)."""
+        """The labelled internal of the newest message within ``span_ns`` (None if none arrived or
+        no such label)."""
         from rfpt_common.cdr import decode_joint_state
 
         if self._last is None:
@@ -271,7 +279,9 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     bench = bench_ros_args(namespace)
     # lockstep: the sim publishes the clock; its consumers follow it (the sim itself does not)
     sim_time = ['-p', 'use_sim_time:=true'] if mode == 'lockstep' else []
-    collector = InternalsCollector(reliable=False, namespace=namespace)
+    # the run's n samples span (n - 1)·δt; what comes after is the stop (plant side DISARMED)
+    collector = InternalsCollector(reliable=False, namespace=namespace,
+                                   span_ns=int(round((n - 1) * cfg.controller['dt_s'] * 1e9)))
     ctrl = sim = rec = emu = bridge_lifecycle = None
     link_summary_file = os.path.join(tmp, 'bridge-summary.json')
     board_summary_file = os.path.join(tmp, 'emulator-summary.json')

@@ -309,3 +309,37 @@ def test_stale_zero_command_never_answers_a_sim_time_step():
             node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_rfpt_runs_delay_estimate_is_the_runs_not_the_stops():
+    """After a run the plant side is stopped (the board DISARMED: it echoes PWM 0), and the samples
+    the controller still answers then drive its delay estimate towards 1; rfpt-run reports the
+    estimate of the last sample within the run (one such run reported 1.00 at a 220 µs median)."""
+    from rfpt_common.contract import INTERNALS, LABEL_DELAY_FRACTION, LABEL_ERROR
+    from rfpt_tools.run import InternalsCollector
+
+    collector = InternalsCollector(reliable=False, span_ns=99 * 1_000_000)
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('delay_fraction_source', context=ctx)
+    pub = node.create_publisher(JointState, INTERNALS.name, INTERNALS.pub_qos.profile)
+    try:
+        end = time.monotonic() + 20.0
+        while collector.node.count_publishers(INTERNALS.name) == 0 or pub.get_subscription_count() == 0:
+            assert time.monotonic() < end, 'collector and publisher never matched'
+            time.sleep(0.01)
+        for k in range(130):   # 100 samples of the run (f̂ 0.4), then 30 of the stop (f̂ rising to 1)
+            msg = JointState(name=[LABEL_ERROR, LABEL_DELAY_FRACTION],
+                             position=[0.0, 0.4 if k < 100 else 0.4 + 0.02 * (k - 99)])
+            msg.header.stamp = ns_to_time(5 * 10 ** 18 + k * 1_000_000)
+            pub.publish(msg)
+            time.sleep(0.002)
+        end = time.monotonic() + 10.0
+        while collector.count() < 130 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert collector.count() == 130
+        assert collector.last_value(LABEL_DELAY_FRACTION) == 0.4
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        collector.close()
