@@ -17,7 +17,8 @@ pytestmark = pytest.mark.unit
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-OWN = set(PYTHON_PACKAGES) | {'conftest'}
+#: the project's own import names: its packages and the test directory's shared modules
+OWN = set(PYTHON_PACKAGES) | {'conftest', 'helpers'}
 
 #: import name -> rosdep key
 ROSDEP_KEYS = {
