@@ -100,16 +100,18 @@ class BridgeNode(LifecycleNode):
     deactivate / cleanup / shutdown / error = DISARM (and close the port for the last three).
     """
 
-    def __init__(self, controller=None, **kwargs):
+    def __init__(self, controller=None, sibling_params=(), **kwargs):
         """``controller``: a controller in this process that answers each telemetry frame on the
         reader thread, in place of commands from ``rfpt/command`` (``rfpt-bridge-controller``,
         rfpt_tools/bridge_controller.py): an object with ``answer(sec, nsec, names, position,
         velocity, effort)`` → PWM or None (the joint state's fields) and ``publish_pending()`` (its
         topics, called after the CMD is written), as :class:`rfpt_controller.controller_node.ControllerNode`
-        has. Other keywords go to :class:`rclpy.lifecycle.LifecycleNode`."""
+        has. ``sibling_params``: the parameter names of the other nodes of this process (a
+        process-wide ``-p`` for one of them is not refused here). Other keywords go to
+        :class:`rclpy.lifecycle.LifecycleNode`."""
         super().__init__('bridge', **kwargs)
         self.controller = controller
-        values = declare_tables(self, (BRIDGE_PARAMS,))
+        values = declare_tables(self, (BRIDGE_PARAMS,), sibling_params)
         self.params = ValidatedParams(self, (BRIDGE_PARAMS,), values, immediate={
             'diagnostics_period_s': lambda period_s: set_timer_period(self.diag_timer, period_s)})
         self.values = values

@@ -41,8 +41,12 @@ class StartupParamError(RuntimeError):
     """A parameter override given at start-up is invalid; the node refuses to start."""
 
 
-def declare_tables(node: Node, tables: Iterable[ParamTable]) -> dict:
+def declare_tables(node: Node, tables: Iterable[ParamTable], siblings: Iterable[str] = ()) -> dict:
     """Declare every parameter of ``tables`` on ``node``; return the validated values.
+
+    ``siblings``: parameter names of the other nodes of this process (a ``-p name:=value`` reaches
+    every node of a process; one for a sibling is not this node's misspelling). Targeted at one
+    node, ``-p node:name:=value`` reaches only that node.
 
     Raises
     ------
@@ -66,10 +70,11 @@ def declare_tables(node: Node, tables: Iterable[ParamTable]) -> dict:
     # an override (-p or a --params-file key) this node does not declare is a misspelling: it would
     # be silently ignored and the default used, so refuse it, naming the closest valid name
     declared = [name for table in tables for name in table.names()]
+    siblings = set(siblings)
     for name in getattr(node, '_parameter_overrides', {}):
-        if not node.has_parameter(name):
+        if not node.has_parameter(name) and name not in siblings:
             raise StartupParamError(f"parameter '{name}': not a parameter of this node"
-                                    f"{closest_name(name, declared)}")
+                                    f"{closest_name(name, declared + sorted(siblings))}")
     return values
 
 

@@ -46,12 +46,13 @@ _EMPTY = ()
 class ControllerNode(Node):
     """Thin ROS wrapper around :class:`RfptController` (floats in, floats out)."""
 
-    def __init__(self, samples_from_topic: bool = True, **kwargs):
+    def __init__(self, samples_from_topic: bool = True, sibling_params=(), **kwargs):
         """``samples_from_topic=False``: no ``joint_states`` subscription; another node of this
         process hands each sample to :meth:`answer` (rfpt_tools.bridge_controller: the controller in
-        the bridge's process). Other keywords go to :class:`rclpy.node.Node`."""
+        the bridge's process). ``sibling_params``: that node's parameter names (a process-wide
+        ``-p`` for one of them is not refused here). Other keywords go to :class:`rclpy.node.Node`."""
         super().__init__('controller', **kwargs)
-        values = declare_tables(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS))
+        values = declare_tables(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS), sibling_params)
         self.params = ValidatedParams(self, (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS), values, immediate={
             'diagnostics_period_s': lambda period_s: set_timer_period(self.diag_timer, period_s)})
         self.core = RfptController({k: values[k] for k in CONTROLLER_PARAMS.names()})

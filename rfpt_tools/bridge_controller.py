@@ -3,8 +3,8 @@
 On the bench the loop is board → USB serial → bridge → controller → bridge → serial → board. With
 the bridge and the controller in separate processes every sample crosses DDS twice and wakes two
 more threads (the controller's loop thread, the bridge's command thread) on its way back: on this
-project's machine the command reached the board 0.55–0.85 of a period after the tick at the median
-(docs/TIMING.md, "The serial path"). Here the bridge's serial reader thread decodes the telemetry
+project's machine a command acted 0.72–0.79 of a period after its telemetry left the emulated
+board, and 0.32–0.38 with this process (the controller's delay estimate; docs/TIMING.md). Here the bridge's serial reader thread decodes the telemetry
 frame, hands the sample to the controller core in the same thread, and writes the CMD frame at
 once; only then are the joint state, the command, the reference and the internals published, so
 recording, plots and ``rfpt-run`` see the same topics as with two processes. This is the layout of
@@ -13,10 +13,12 @@ ros2_control, whose controller manager calls the hardware's ``read()``, the cont
 
 The two nodes keep their own names, parameters, services and diagnostics: ``/bridge`` (managed:
 configure, activate, ``~/arm``, ...; docs/BENCH.md) and ``/controller`` (``~/enable``, ``~/reset``,
-runtime retuning; docs/PARAMETERS.md). Both read the same ``--ros-args``, so give each its
-section of a parameter file (``config/bridge.yaml`` and ``config/controller.yaml`` together);
-a ``-p name:=value`` sets ``name`` on both nodes where both declare it (``joint_name``,
-``pwm_limit``, ``diagnostics_period_s``, ``loop_trace_file``).
+runtime retuning; docs/PARAMETERS.md). Both read the same ``--ros-args``: each takes its own
+section of a parameter file (``config/bridge.yaml`` and ``config/controller.yaml`` together), a
+``-p name:=value`` goes to whichever node declares ``name`` — to both where both do
+(``joint_name``, ``pwm_limit``, ``diagnostics_period_s``, ``loop_trace_file``) — and
+``-p bridge:name:=value`` or ``-p controller:name:=value`` to that node only. A name neither
+declares is refused, as by every node here.
 
 The bridge applies every rule it applies to a command from ``rfpt/command`` (finite, within
 ``pwm_limit``, answering the newest telemetry of this session, not stale, link up;
@@ -64,9 +66,10 @@ def _make_nodes():
     from rfpt_bridge.bridge_node import BridgeNode
     from rfpt_controller.controller_node import ControllerNode
 
-    controller = ControllerNode(samples_from_topic=False)
+    ctrl_names = CONTROLLER_PARAMS.names() + CONTROLLER_NODE_PARAMS.names()
+    controller = ControllerNode(samples_from_topic=False, sibling_params=BRIDGE_PARAMS.names())
     try:
-        bridge = BridgeNode(controller=controller)
+        bridge = BridgeNode(controller=controller, sibling_params=ctrl_names)
     except BaseException:
         controller.destroy_node()
         raise

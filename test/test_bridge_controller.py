@@ -130,7 +130,7 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
     link = str(tmp_path / 'tty')
     log = open(tmp_path / 'pair.log', 'w+', encoding='utf-8')
     bridge_file, ctrl_file = tmp_path / 'bridge.yaml', tmp_path / 'controller.yaml'
-    bridge_file.write_text(bridge_section_yaml(link, bridge_values))
+    bridge_file.write_text(bridge_section_yaml('/dev/null', bridge_values))
     values = dict(CONTROLLER_PARAMS.defaults())
     values.update(CONTROLLER_NODE_PARAMS.defaults())
     values.update(controller_values or {})
@@ -138,8 +138,10 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
                          + to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, values).split('  ros__parameters:\n', 1)[1])
     emu = start_emulator_process({'spring_enabled': True}, link, [], stdout=log, stderr=subprocess.STDOUT)
     try:
-        proc = subprocess.Popen(bridge_controller_command([str(ctrl_file), str(bridge_file)]), stdout=log,
-                                stderr=subprocess.STDOUT)
+        # the port as a process-wide -p (only the bridge declares it), one value for one node only
+        proc = subprocess.Popen(bridge_controller_command([str(ctrl_file), str(bridge_file)],
+                                                          ['-p', f'port:={link}', '-p', 'controller:lambda_per_s:=14.0']),
+                                stdout=log, stderr=subprocess.STDOUT)
     except BaseException:
         emu.kill()
         emu.wait()
@@ -189,6 +191,7 @@ def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_
         bridge, ctrl = (ParamTool(pnode, name, 10.0, executor=pexec) for name in ('/bridge', '/controller'))
         assert bridge.get(['pwm_limit', 'diagnostics_period_s']) == {'pwm_limit': 200, 'diagnostics_period_s': 0.3}
         assert ctrl.get(['pwm_limit', 'diagnostics_period_s']) == {'pwm_limit': 180.0, 'diagnostics_period_s': 0.7}
+        assert ctrl.get(['lambda_per_s']) == {'lambda_per_s': 14.0}
         # runtime retuning of the controller in the bridge's process: a valid value applies, a bad
         # one is refused with its reason and the old value kept
         assert ctrl.set('lambda_per_s', 12.0) == (True, '')
@@ -257,3 +260,13 @@ def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_p
     meta = read_metadata(path)
     assert meta['parameters/bridge']['counts_per_rev'] == str(cfg.plant['encoder_counts_per_rev'])
     assert 'lambda_per_s' in meta['parameters/controller']
+
+
+@pytest.mark.timeout(60)
+def test_a_parameter_neither_node_declares_is_refused_at_start():
+    from rfpt_tools.bridge_controller import bridge_controller_command
+
+    proc = subprocess.run(bridge_controller_command([], ['-p', 'port:=/dev/null', '-p', 'arm_on_strat:=true']),
+                          capture_output=True, text=True, timeout=50)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "parameter 'arm_on_strat': not a parameter of this node (did you mean 'arm_on_start'?)" in proc.stdout
