@@ -44,6 +44,19 @@ def test_ament_index_and_share(install):
     assert (install / 'share/rfpt_testbench/config/sim.yaml').exists()
 
 
+def test_launch_files_are_installed_and_name_real_executables(install):
+    # launch is not installable here, so the launch files never run in the tests: at least every
+    # executable they start must be one of the package's, and each file is installed
+    import ast
+
+    for path in sorted((ROOT / 'launch').glob('*.launch.py')):
+        assert (install / 'share/rfpt_testbench/launch' / path.name).exists(), path.name
+        tree = ast.parse(path.read_text(encoding='utf-8'))
+        named = [kw.value.value for node in ast.walk(tree) if isinstance(node, ast.Call)
+                 for kw in node.keywords if kw.arg == 'executable' and isinstance(kw.value, ast.Constant)]
+        assert named and set(named) <= set(EXECUTABLES), (path.name, named)
+
+
 def test_executables_in_lib_for_ros2_run(install):
     lib = install / 'lib' / 'rfpt_testbench'
     for exe in EXECUTABLES:
