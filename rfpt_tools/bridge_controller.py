@@ -18,7 +18,8 @@ section of a parameter file (``config/bridge.yaml`` and ``config/controller.yaml
 ``-p name:=value`` goes to whichever node declares ``name`` — to both where both do
 (``joint_name``, ``pwm_limit``, ``diagnostics_period_s``, ``loop_trace_file``) — and
 ``-p bridge:name:=value`` or ``-p controller:name:=value`` to that node only. A name neither
-declares is refused, as by every node here.
+declares is refused, as by every node here, and so are two different ``joint_name`` values (the
+controller would refuse every sample).
 
 The bridge applies every rule it applies to a command from ``rfpt/command`` (finite, within
 ``pwm_limit``, answering the newest telemetry of this session, not stale, link up;
@@ -64,6 +65,7 @@ def bridge_controller_command(params_files: Sequence[str], extra_args: Sequence[
 
 def _make_nodes():
     from rfpt_bridge.bridge_node import BridgeNode
+    from rfpt_common.node_params import StartupParamError
     from rfpt_controller.controller_node import ControllerNode
 
     ctrl_names = CONTROLLER_PARAMS.names() + CONTROLLER_NODE_PARAMS.names()
@@ -73,6 +75,13 @@ def _make_nodes():
     except BaseException:
         controller.destroy_node()
         raise
+    if bridge.joint_name != controller.joint_name:
+        # the controller would refuse every sample (another joint's) and the board's watchdog trip
+        bridge.shutdown()
+        bridge.destroy_node()
+        controller.destroy_node()
+        raise StartupParamError(f"joint_name: the bridge publishes '{bridge.joint_name}', the controller "
+                                f"answers '{controller.joint_name}' (one process: give both the same)")
     return bridge, controller
 
 

@@ -270,3 +270,13 @@ def test_a_parameter_neither_node_declares_is_refused_at_start():
                           capture_output=True, text=True, timeout=50)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert "parameter 'arm_on_strat': not a parameter of this node (did you mean 'arm_on_start'?)" in proc.stdout
+
+
+@pytest.mark.timeout(60)
+def test_different_joint_names_of_the_two_nodes_are_refused_at_start():
+    from rfpt_tools.bridge_controller import bridge_controller_command
+
+    proc = subprocess.run(bridge_controller_command([], ['-p', 'port:=/dev/null', '-p', 'bridge:joint_name:=elbow']),
+                          capture_output=True, text=True, timeout=50)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "joint_name: the bridge publishes 'elbow', the controller answers 'motor'" in proc.stdout
