@@ -35,6 +35,7 @@ from rfpt_common.paramspec import ParamError, to_ros_params_yaml
 
 from rfpt_sim.experiment import add_experiment_arguments, config_from_args
 from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
+from rfpt_tools.lifecycle_client import LifecycleClient
 
 DEFAULT_DOMAIN_ID = 42
 
@@ -283,6 +284,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     collector = InternalsCollector(reliable=False, namespace=namespace,
                                    span_ns=int(round((n - 1) * cfg.controller['dt_s'] * 1e9)))
     ctrl = sim = rec = emu = bridge_lifecycle = None
+    completed = False   # the loop ran to its end (no exception)
     link_summary_file = os.path.join(tmp, 'bridge-summary.json')
     board_summary_file = os.path.join(tmp, 'emulator-summary.json')
     rec_summary_file = os.path.join(tmp, 'recorder-summary.json')
@@ -359,6 +361,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                 done = collector.count()
                 print(f'\r[rfpt-run] {mode}: {done * cfg.controller["dt_s"]:6.1f} / {cfg.seconds:g} s simulated '
                       f'({100.0 * done / n:5.1f} %), {now - t0:5.1f} s wall', end='', file=sys.stderr, flush=True)
+        completed = True
         wall = time.monotonic() - t0
         loop_wall = time.monotonic() - t_loop
         # let the last internals arrive (reliable, in flight)
@@ -373,10 +376,15 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                 raise _failed(f'simulator failed (exit {sim.returncode})', sim_log.name)
             with open(summary_file, encoding='utf-8') as fh:
                 sim_summary = json.load(fh)
-        elif sim.poll() is not None:
+        elif sim.poll() not in (None, 0):   # 0: it reached duration_s (the run's length) and stopped
             sim_log.flush()
             raise _failed(f'bridge exited with {sim.returncode}', sim_log.name)
     finally:
+        if completed and bridge_lifecycle is not None and sim is not None:
+            try:   # a run that got all its samples: the bridge stops by itself at duration_s
+                sim.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                pass
         if bridge_lifecycle is not None and sim is not None and sim.poll() is None:
             try:
                 bridge_lifecycle.change('deactivate', alive=sim)  # DISARM before the bridge is stopped
@@ -480,7 +488,10 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
         except RuntimeError as exc:
             log.flush()
             raise _failed(str(exc), log.name) from None
-    params = {'configure_on_start': False, 'summary_file': link_summary_file,
+    # duration_s: the bridge publishes exactly the run's samples (MCU time) and then DISARMs and
+    # stops by itself, so nothing of the stop (the board echoing PWM 0) reaches the controller,
+    # the recording or the indices
+    params = {'configure_on_start': False, 'summary_file': link_summary_file, 'duration_s': cfg.seconds,
               'initial_position_rad': cfg.plant['initial_position_rad'],
               'counts_per_rev': cfg.plant['encoder_counts_per_rev']}
     if trace_dir:
@@ -497,74 +508,6 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
         bridge = start_bridge_process(port, params, extra_args=bench, env=env, stdout=log, stderr=subprocess.STDOUT,
                                       preexec_fn=die_with_parent)
     return bridge, emu
-
-
-class LifecycleClient:
-    """Drive a managed node's transitions over its ``~/change_state`` service (what
-    ``ros2 lifecycle set`` does), from a node that is not spun by an executor.
-
-    A request sent right after the service is discovered can be lost (the server has not matched the
-    client's request writer yet; services are volatile), so an unanswered request is checked against
-    ``~/get_state`` and sent again.
-    """
-
-    TRANSITIONS = {'configure': (1, 'inactive'), 'cleanup': (2, 'unconfigured'), 'activate': (3, 'active'),
-                   'deactivate': (4, 'inactive')}
-
-    def __init__(self, node, target: str):
-        from lifecycle_msgs.srv import ChangeState, GetState
-
-        self._node = node
-        self._target = target
-        self._srv = ChangeState
-        self._get_srv = GetState
-        self._client = node.create_client(ChangeState, f'{target}/change_state')
-        self._get = node.create_client(GetState, f'{target}/get_state')
-
-    def _call(self, client, request, timeout_s: float):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        future = client.call_async(request)
-        executor = SingleThreadedExecutor(context=self._node.context)
-        try:
-            rclpy.spin_until_future_complete(self._node, future, executor=executor, timeout_sec=timeout_s)
-        finally:
-            executor.shutdown(timeout_sec=0.5)
-        if not future.done():
-            client.remove_pending_request(future)
-            return None
-        return future.result()
-
-    def state(self, timeout_s: float = 2.0) -> str | None:
-        """The target's lifecycle state label, or None if it did not answer."""
-        res = self._call(self._get, self._get_srv.Request(), timeout_s)
-        return None if res is None else res.current_state.label
-
-    def change(self, transition: str, timeout_s: float = 10.0, alive=None) -> None:
-        """Request ``transition``; raise RuntimeError if it is refused, fails or times out."""
-        transition_id, goal = self.TRANSITIONS[transition]
-        deadline = time.monotonic() + timeout_s
-        while not (self._client.service_is_ready() and self._get.service_is_ready()):
-            if alive is not None and alive.poll() is not None:
-                raise RuntimeError(f'{self._target} exited with {alive.returncode} before {transition}')
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'{self._target}: no lifecycle service within {timeout_s:g} s')
-            time.sleep(0.02)
-        while time.monotonic() < deadline:
-            if alive is not None and alive.poll() is not None:
-                raise RuntimeError(f'{self._target} exited with {alive.returncode} during {transition}')
-            req = self._srv.Request()
-            req.transition.id = transition_id
-            res = self._call(self._client, req, 2.0)
-            if res is not None and res.success:
-                return
-            state = self.state()
-            if state == goal:
-                return  # an earlier, unanswered request did it
-            if res is not None:
-                raise RuntimeError(f'{self._target}: {transition} failed in state {state} (see its log)')
-        raise RuntimeError(f'{self._target}: {transition} not answered within {timeout_s:g} s')
 
 
 def _bridge_summary(link_file: str, board_file: str | None) -> dict:

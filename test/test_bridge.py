@@ -520,7 +520,7 @@ class TestLifecycle:
     """The bridge as a managed node, driven like rfpt-run (and ``ros2 lifecycle set``) drive it."""
 
     def test_configure_activate_deactivate(self, managed_rig, controller):
-        from rfpt_tools.run import LifecycleClient
+        from rfpt_tools.lifecycle_client import LifecycleClient
 
         ctl = controller
         ctx = rclpy.context.Context()
