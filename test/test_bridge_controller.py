@@ -250,8 +250,11 @@ def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_p
         pwms = [float(reader.deserialize(raw, c.msgtype).effort[0]) for c, _, raw in reader.messages(connections=conns)]
     steps = res['steps_run']
     assert any(p != 0.0 for p in pwms)
+    n = int(round(cfg.seconds * 1000))
     for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
         assert counts.get(topic, 0) >= 0.9 * steps, (topic, counts, steps)
+        # the run's samples and nothing of the stop (the bridge ends at duration_s, MCU time)
+        assert counts[topic] <= n, (topic, counts[topic], n)
     assert res['link']['cmd_sent'] >= 0.9 * steps and res['link']['latched_faults_seen'] == 'none'
     # both nodes of the one process have their parameters in the file (the bridge's encoder
     # scale is what a plant fit of a bench recording needs)
