@@ -266,20 +266,15 @@ def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_p
 
 
 @pytest.mark.timeout(60)
-def test_a_parameter_neither_node_declares_is_refused_at_start():
+@pytest.mark.parametrize('args, message', [
+    (['-p', 'arm_on_strat:=true'],
+     "parameter 'arm_on_strat': not a parameter of this node (did you mean 'arm_on_start'?)"),
+    (['-p', 'bridge:joint_name:=elbow'], "joint_name: the bridge publishes 'elbow', the controller answers 'motor'"),
+], ids=['a-name-neither-node-declares', 'different-joint-names'])
+def test_bad_parameters_of_the_one_process_are_refused_at_start(args, message):
     from rfpt_tools.bridge_controller import bridge_controller_command
 
-    proc = subprocess.run(bridge_controller_command([], ['-p', 'port:=/dev/null', '-p', 'arm_on_strat:=true']),
+    proc = subprocess.run(bridge_controller_command([], ['-p', 'port:=/dev/null'] + args),
                           capture_output=True, text=True, timeout=50)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "parameter 'arm_on_strat': not a parameter of this node (did you mean 'arm_on_start'?)" in proc.stdout
-
-
-@pytest.mark.timeout(60)
-def test_different_joint_names_of_the_two_nodes_are_refused_at_start():
-    from rfpt_tools.bridge_controller import bridge_controller_command
-
-    proc = subprocess.run(bridge_controller_command([], ['-p', 'port:=/dev/null', '-p', 'bridge:joint_name:=elbow']),
-                          capture_output=True, text=True, timeout=50)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "joint_name: the bridge publishes 'elbow', the controller answers 'motor'" in proc.stdout
+    assert message in proc.stdout
