@@ -352,10 +352,17 @@ def to_ros_params_yaml(node_name: str, table: ParamTable, values: Mapping[str, A
     (rclpy's ``parameter_dict_from_yaml_file``, ``ros2 param load``) and rcl both read a
     double.
     """
-    vals = table.defaults() if values is None else values
     lines = [f"# {table.title}. Generated from the parameter spec; edit values, not names.",
              "# Regenerate: python -m rfpt_tools.paramdocs --write-config",
              f"{node_section_key(node_name, namespace)}:", "  ros__parameters:"]
+    return '\n'.join(lines) + '\n' + ros_params_lines(table, values)
+
+
+def ros_params_lines(table: ParamTable, values: Mapping[str, Any] | None = None) -> str:
+    """The commented ``name: value`` lines of ``table`` inside a ``ros__parameters`` block (the
+    body of :func:`to_ros_params_yaml`; append it to a section to give one node a second table)."""
+    vals = table.defaults() if values is None else values
+    lines = []
     for s in table.specs:
         unit = f" [{s.unit}]" if s.unit else ''
         ro = ' (read-only)' if s.read_only else ''

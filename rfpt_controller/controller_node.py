@@ -73,7 +73,6 @@ class ControllerNode(Node):
         self.joint_state_sub = (DirectSubscription(self, JointState, JOINT_STATES.name, JOINT_STATES.sub_qos.profile,
                                                    raw=True) if samples_from_topic else None)
         self._command_pending = False   # answer(): the command is published by publish_pending()
-        self._last_pwm = 0.0
         # core state: loop thread vs. services/timers on the executor (re-entrant: the loop thread
         # publishes diagnostics, which run the watchdog check, while holding it)
         self.lock = threading.RLock()
@@ -174,9 +173,7 @@ class ControllerNode(Node):
         self._received_ns = time.time_ns()
         t0 = time.perf_counter()
         with self.lock:
-            steps = self.counts['steps']
-            self._on_sample(sec, nsec, names, position, velocity, effort, False)
-            pwm = self._last_pwm if self.counts['steps'] != steps else None
+            pwm = self._on_sample(sec, nsec, names, position, velocity, effort, False)
         self._account_step(t0, time.perf_counter())
         return pwm
 
@@ -196,8 +193,9 @@ class ControllerNode(Node):
         stamp = msg.header.stamp
         self._on_sample(stamp.sec, stamp.nanosec, msg.name, msg.position, msg.velocity, msg.effort, publish)
 
-    def _on_sample(self, sec: int, nsec: int, names, position, velocity, effort, publish: bool) -> None:
-        """One joint state's fields (``names``, ``position``, ``velocity``, ``effort`` as in the message).
+    def _on_sample(self, sec: int, nsec: int, names, position, velocity, effort, publish: bool):
+        """One joint state's fields (``names``, ``position``, ``velocity``, ``effort`` as in the message);
+        returns the PWM answering it, or None if it is not answered.
 
         Only the entry named ``joint_name`` is used; a message without it is refused (counted as
         ``wrong_joint``). The stamp must fit the stream (:class:`~.stampguard.StampGuard` on this
@@ -260,7 +258,6 @@ class ControllerNode(Node):
         core = self.core
         pwm = core.step(self._last_rel_ns * 1e-9, q, applied, velocity)
         self._cmd_bytes = encode_joint_state_fields(sec, nsec, '', self._names, _EMPTY, _EMPTY, [pwm])
-        self._last_pwm = pwm
         if publish:
             self.command_pub.publish(self._cmd_bytes)
         else:
@@ -281,6 +278,7 @@ class ControllerNode(Node):
             self.diagnostics_callback()
         if core.status == STATUS_BAD_MEASUREMENT:
             self.counts['bad_samples'] += 1
+        return pwm
 
     def _publish_side(self) -> None:
         """Publish the pending reference and internals (off the command's critical path)."""

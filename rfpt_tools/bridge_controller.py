@@ -4,9 +4,9 @@ On the bench the loop is board → USB serial → bridge → controller → brid
 the bridge and the controller in separate processes every sample crosses DDS twice and wakes two
 more threads (the controller's loop thread, the bridge's command thread) on its way back: on this
 project's machine a command acted 0.72–0.79 of a period after its telemetry left the emulated
-board, and 0.32–0.38 with this process (the controller's delay estimate; docs/TIMING.md). Here the bridge's serial reader thread decodes the telemetry
-frame, hands the sample to the controller core in the same thread, and writes the CMD frame at
-once; only then are the joint state, the command, the reference and the internals published, so
+board, and 0.32–0.38 with this process (the controller's delay estimate; docs/TIMING.md). Here
+the bridge's serial reader thread decodes the telemetry frame, hands the sample to the controller
+core in the same thread, and writes the CMD frame at once; only then are the joint state, the command, the reference and the internals published, so
 recording, plots and ``rfpt-run`` see the same topics as with two processes. This is the layout of
 ros2_control, whose controller manager calls the hardware's ``read()``, the controllers'
 ``update()`` and the hardware's ``write()`` in one realtime thread.

@@ -9,7 +9,7 @@ import argparse
 import os
 
 from rfpt_bridge.bridge_params import BRIDGE_PARAMS
-from rfpt_common.paramspec import ParamTable, markdown_table, to_ros_params_yaml
+from rfpt_common.paramspec import ParamTable, markdown_table, ros_params_lines, to_ros_params_yaml
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
 from rfpt_record.recorder_params import RECORDER_PARAMS
 from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
@@ -37,8 +37,7 @@ def main(args=None) -> int:
 
 def _node_section(table: ParamTable) -> str:
     """The node-level parameters appended to a node's ros__parameters block."""
-    body = to_ros_params_yaml('x', table).split('  ros__parameters:\n', 1)[1]
-    return f"    # --- {table.title}\n" + body
+    return f"    # --- {table.title}\n" + ros_params_lines(table)
 
 
 def _paper_yaml(table: ParamTable) -> str:

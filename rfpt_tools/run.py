@@ -31,7 +31,7 @@ from rfpt_common.contract import COMMAND, INTERNALS, LABEL_DELAY_FRACTION, LABEL
 from rfpt_controller.indices import tracking_indices
 from rfpt_common.node_params import bench_ros_args, normalize_namespace
 from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
-from rfpt_common.paramspec import ParamError, to_ros_params_yaml
+from rfpt_common.paramspec import ParamError, ros_params_lines, to_ros_params_yaml
 
 from rfpt_sim.experiment import add_experiment_arguments, config_from_args
 from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
@@ -49,9 +49,9 @@ def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1, trace_
         sim_node['loop_trace_file'] = os.path.join(trace_dir, 'sim-trace.npz')
         ctrl_values['loop_trace_file'] = os.path.join(trace_dir, 'controller-trace.npz')
     ctrl = to_ros_params_yaml('controller', CONTROLLER_PARAMS, cfg.controller)
-    ctrl_node = to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, ctrl_values).split('  ros__parameters:\n', 1)[1]
+    ctrl_node = ros_params_lines(CONTROLLER_NODE_PARAMS, ctrl_values)
     sim = to_ros_params_yaml('sim', PLANT_PARAMS, cfg.plant)
-    sim_extra = to_ros_params_yaml('x', SIM_NODE_PARAMS, sim_node).split('  ros__parameters:\n', 1)[1]
+    sim_extra = ros_params_lines(SIM_NODE_PARAMS, sim_node)
     return ctrl + ctrl_node + sim + sim_extra
 
 

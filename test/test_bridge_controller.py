@@ -123,7 +123,7 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
 def _start_pair(tmp_path, bridge_values, controller_values=None):
     """Emulator + rfpt-bridge-controller processes, the bridge configured and armed at start."""
     from rfpt_bridge.processes import start_emulator_process
-    from rfpt_common.paramspec import to_ros_params_yaml
+    from rfpt_common.paramspec import ros_params_lines, to_ros_params_yaml
     from rfpt_controller.params import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
     from rfpt_tools.bridge_controller import bridge_controller_command, bridge_section_yaml
 
@@ -135,7 +135,7 @@ def _start_pair(tmp_path, bridge_values, controller_values=None):
     values.update(CONTROLLER_NODE_PARAMS.defaults())
     values.update(controller_values or {})
     ctrl_file.write_text(to_ros_params_yaml('controller', CONTROLLER_PARAMS, values)
-                         + to_ros_params_yaml('x', CONTROLLER_NODE_PARAMS, values).split('  ros__parameters:\n', 1)[1])
+                         + ros_params_lines(CONTROLLER_NODE_PARAMS, values))
     emu = start_emulator_process({'spring_enabled': True}, link, [], stdout=log, stderr=subprocess.STDOUT)
     try:
         # the port as a process-wide -p (only the bridge declares it), one value for one node only
