@@ -94,7 +94,7 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
     threads = {e[1] for e in seen}
     assert threading.get_ident() not in threads and len(threads) == 1, 'not all from the serial reader thread'
     # per sample: CMD on the wire, then its joint state, then the command topic with the same value;
-    # a command the bridge refused (link not up yet: before the first telemetry showed the session)
+    # a command the bridge refused (counted under its reason, e.g. link not up yet at the start)
     # has no CMD before it; a joint state the controller did not answer has no command after it
     cmds = [e for e in seen if e[0] == 'cmd']
     sent = refused = i = 0
@@ -114,7 +114,10 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
             i += 1
     counts = bridge.cmd_counts
     assert sent == len(cmds) == counts['sent'] and sent > 1500
-    assert refused == counts['received'] - counts['sent'] < 10 and counts['link_down'] == refused
+    # each refused one counted under its reason (link not up yet at the start; 'stale' after a host
+    # stall: one of 1508 once in CI)
+    reasons = {k: v for k, v in counts.items() if k not in ('received', 'sent') and v}
+    assert refused == counts['received'] - counts['sent'] == sum(reasons.values()) < 10, reasons
     # the board drove what the controller commanded (the echo: PWM applied during each interval)
     assert any(w != 0 for w, _ in (e[2] for e in cmds[-500:]))
     assert any(e[2][1] != 0.0 for e in seen[-1500:] if e[0] == 'js')
