@@ -253,7 +253,10 @@ class BridgeNode(LifecycleNode):
         self.faults_seen |= tlm.fault_bits & int(protocol.LATCHING_FAULTS)
         self.last_mcu_t_us = tlm.t_us
         if self.duration_ns and stamp_ns >= self.duration_ns:
-            self.done.set()   # duration reached (MCU time): this and later frames are not published
+            if not self.done.is_set():   # duration reached (MCU time): this and later frames are not published
+                self.done.set()
+                if controller is not None:   # the stop is ours, not a stale stream
+                    controller.end_of_samples(f'duration_s ({self.duration_ns / 1e9:g} s) reached')
             return
         sec, nsec = divmod(ros_stamp_ns, 1_000_000_000)
         fields = tlm_joint_state(tlm, self._q0, self._rad_per_count)
@@ -482,6 +485,9 @@ class BridgeNode(LifecycleNode):
         out['ros_time_base_ns'] = self.ros_time_base_ns if self.ros_time_base_ns is not None else -1
         out['cmd_latency_us'] = self.cmd_latency.summary_us()
         out['publish_latency_us'] = self.publish_latency.summary_us()
+        # the run's samples: joint states published (TLM frames after duration_s are counted in
+        # tlm_frames but not published)
+        out['joint_states_published'] = self.publish_latency.count
         return out
 
     def diagnostics_callback(self) -> None:

@@ -97,6 +97,7 @@ class ControllerNode(Node):
         self._last_arrival = None  # monotonic time of the last joint state, accepted or not
         self._last_answer = None   # monotonic time of the last command answering an accepted one
         self._stale = False
+        self._samples_ended = ''   # why the sample source ended the stream on purpose (end_of_samples)
         self.counts = {'steps': 0, 'duplicates': 0, 'reordered': 0, 'stamp_jumps': 0, 'stream_resyncs': 0,
                        'bad_samples': 0, 'stale_events': 0, 'malformed': 0, 'wrong_joint': 0}
         self._last_status = 'ok'
@@ -177,6 +178,17 @@ class ControllerNode(Node):
         self._account_step(t0, time.perf_counter())
         return pwm
 
+    def end_of_samples(self, reason: str) -> None:
+        """The in-process sample source ends the stream on purpose (the bridge at ``duration_s``).
+
+        The stale watchdog stands down until the next accepted sample: the source stops the motor
+        itself, and the end of a run is not a fault to warn about or answer with a zero command.
+        """
+        with self.lock:
+            self._last_answer = None
+            self._samples_ended = reason
+        self.get_logger().info(f'sample stream ended: {reason}')
+
     def publish_pending(self) -> None:
         """Publish what :meth:`answer` held back: the command, then reference and internals."""
         if self._command_pending:
@@ -244,6 +256,7 @@ class ControllerNode(Node):
             self._t0_ns = stamp_ns
         self._last_rel_ns = stamp_ns - self._t0_ns
         self._last_answer = mono_ns * 1e-9
+        self._samples_ended = ''
         if self._stale:
             self._stale = False
             self.get_logger().info('joint states resumed')
@@ -375,6 +388,8 @@ class ControllerNode(Node):
                                                           f'({self._rejected_text()}): PWM 0'
         elif not core.enabled:
             st.level, st.message = DiagnosticStatus.WARN, 'disabled: PWM 0'
+        elif self._samples_ended:
+            st.level, st.message = DiagnosticStatus.OK, f'sample stream ended: {self._samples_ended}'
         elif self._last_answer is None:
             st.level = DiagnosticStatus.WARN
             st.message = 'waiting for joint states' if self._last_arrival is None else \

@@ -525,7 +525,9 @@ def _bridge_summary(link_file: str, board_file: str | None) -> dict:
         except OSError:
             board = None
     lat = link.get('cmd_latency_us', {})
-    return {'steps': link.get('tlm_frames', board.get('ticks') if board else 0),
+    # the run's samples are the joint states the bridge published: it keeps receiving telemetry
+    # after duration_s until it has stopped (tlm_frames), longer on a loaded host
+    return {'steps': link['joint_states_published'],
             'deadline_misses': board.get('deadline_misses') if board else None,
             'miss_ratio': board.get('miss_ratio') if board else None,
             'latency_us': {k: lat.get(k) for k in ('p50', 'p99', 'max')}, 'link': link, 'board': board}

@@ -8,6 +8,7 @@ the wire. As processes over DDS: per-node parameters at start and at runtime, ``
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import threading
@@ -28,13 +29,13 @@ pytestmark = [pytest.mark.ros,
 
 
 
-@pytest.mark.timeout(90)
-def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(tmp_path):
+@contextlib.contextmanager
+def _in_process(tmp_path, **bridge_values):
+    """The emulated board, and the bridge with its in-process controller in this process: (bridge, ctrl)."""
     from rclpy.parameter import Parameter
 
     from rfpt_bridge.board import BoardEmulator
     from rfpt_bridge.bridge_node import BridgeNode
-    from rfpt_common.cdr import decode_joint_state
     from rfpt_controller.controller_node import ControllerNode
 
     link = str(tmp_path / 'tty')
@@ -42,6 +43,31 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
     ctrl = bridge = None
+    values = dict(port=link, configure_on_start=False, reconnect_backoff_min_s=0.02, telemetry_lost_s=2.0,
+                  **bridge_values)
+    try:
+        emu.start()
+        ctrl = ControllerNode(samples_from_topic=False, context=ctx)
+        assert ctrl.joint_state_sub is None, 'the in-process controller must not subscribe to joint_states'
+        bridge = BridgeNode(controller=ctrl, context=ctx,
+                            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+        assert bridge.command_sub is None, 'with an in-process controller the bridge takes no rfpt/command'
+        yield bridge, ctrl
+    finally:
+        if bridge is not None:
+            bridge.shutdown()
+            bridge.destroy_node()
+        if ctrl is not None:
+            ctrl.destroy_node()
+        emu.stop()
+        emu.fw.close()
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.timeout(90)
+def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(tmp_path):
+    from rfpt_common.cdr import decode_joint_state
+
     events = []   # (what, thread ident, detail) in the order they happened
     lock = threading.Lock()
 
@@ -49,14 +75,7 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
         with lock:
             events.append((what, threading.get_ident(), detail))
 
-    try:
-        emu.start()
-        ctrl = ControllerNode(samples_from_topic=False, context=ctx)
-        assert ctrl.joint_state_sub is None, 'the in-process controller must not subscribe to joint_states'
-        bridge = BridgeNode(controller=ctrl, context=ctx, parameter_overrides=[
-            Parameter('port', value=link), Parameter('configure_on_start', value=False),
-            Parameter('reconnect_backoff_min_s', value=0.02), Parameter('telemetry_lost_s', value=2.0)])
-        assert bridge.command_sub is None, 'with an in-process controller the bridge takes no rfpt/command'
+    with _in_process(tmp_path) as (bridge, ctrl):
         send_cmd, js_publish, cmd_publish = bridge.link.send_cmd, bridge.js_pub.publish, ctrl.command_pub.publish
 
         def logged_send(wire, seq, session):
@@ -80,15 +99,6 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
         # ARMED (with the first command) and the controller's command applied for a while
         wait_for(lambda: bridge.link.state_name() == 'ARMED' and sum(e[0] == 'cmd' for e in events) > 1500,
                  60.0, '1.5 s of commands to an ARMED board')
-    finally:
-        if bridge is not None:
-            bridge.shutdown()
-            bridge.destroy_node()
-        if ctrl is not None:
-            ctrl.destroy_node()
-        emu.stop()
-        emu.fw.close()
-        rclpy.shutdown(context=ctx)
     with lock:
         seen = list(events)
     threads = {e[1] for e in seen}
@@ -121,6 +131,35 @@ def test_the_cmd_goes_out_from_the_reader_thread_before_the_sample_is_published(
     # the board drove what the controller commanded (the echo: PWM applied during each interval)
     assert any(w != 0 for w, _ in (e[2] for e in cmds[-500:]))
     assert any(e[2][1] != 0.0 for e in seen[-1500:] if e[0] == 'js')
+
+
+@pytest.mark.timeout(90)
+def test_the_end_of_a_run_at_duration_is_not_a_stale_stream(tmp_path):
+    """At ``duration_s`` the bridge stops the samples on purpose: the in-process controller's stale
+    watchdog stands down (no zero command, no warning) however long the process takes to stop."""
+    from rfpt_common.cdr import decode_joint_state
+
+    after_end = []
+    with _in_process(tmp_path, duration_s=1.0) as (bridge, ctrl):
+        cmd_publish = ctrl.command_pub.publish
+
+        def logged_cmd(data):
+            if bridge.done.is_set():
+                after_end.append(float(decode_joint_state(data).effort[0]))
+            return cmd_publish(data)
+
+        ctrl.command_pub.publish = logged_cmd
+        bridge.trigger_configure()
+        wait_for(lambda: bridge.link.session_ready, 20.0, 'a session with the board')
+        bridge.trigger_activate()
+        wait_for(bridge.done.is_set, 30.0, 'the bridge reaching duration_s')
+        # well past the controller's stale timeout
+        time.sleep(3 * ctrl.timeout_s + 0.2)
+        ctrl.diagnostics_callback()   # the watchdog's backstop, as the diagnostics timer runs it
+        steps = ctrl.counts['steps']
+    assert steps > 0 and ctrl.counts['stale_events'] == 0, ctrl.counts
+    assert after_end == [], after_end
+    assert ctrl._samples_ended.startswith('duration_s')
 
 
 def _start_pair(tmp_path, bridge_values, controller_values=None):
@@ -254,6 +293,9 @@ def test_rfpt_run_on_the_emulator_records_every_topic_from_the_one_process(tmp_p
     steps = res['steps_run']
     assert any(p != 0.0 for p in pwms)
     n = int(round(cfg.seconds * 1000))
+    # the run's samples: the joint states published up to duration_s (not the telemetry the bridge
+    # still read while it stopped: 216 more frames once on a loaded CI host)
+    assert steps == n and res['link']['tlm_frames'] >= steps, (steps, res['link']['tlm_frames'])
     for topic in ('/joint_states', '/rfpt/command', '/rfpt/reference', '/rfpt/internals'):
         assert counts.get(topic, 0) >= 0.9 * steps, (topic, counts, steps)
         # the run's samples and nothing of the stop (the bridge ends at duration_s, MCU time)
