@@ -36,6 +36,8 @@
     stamp_map_size: 256
     # Period of /diagnostics [s]; float in [0.01, 60.0]
     diagnostics_period_s: 1.0
+    # Hold a Linux PM QoS request (/dev/cpu_dma_latency) while the node runs: no CPU enters an idle state that takes longer than this to leave, so the loop thread wakes and runs at once (0: the CPUs poll when idle, the lowest latency and the most power; docs/TIMING.md). Needs write access to the device (root, or a udev rule: docs/BENCH.md); refused, the node runs on without it and says why. -1 leaves the system as it is [µs]; int in [-1, 2000000000] (read-only)
+    cpu_dma_latency_us: -1
     # Activate, deactivate, ~/arm and ~/disarm wait this long for telemetry showing the new state [s]; float in [0.005, 10.0]
     arm_timeout_s: 0.2
     # A write that blocks longer is abandoned (counted); the link is not torn down for it [s]; float in [0.0001, 1.0] (read-only)

@@ -99,3 +99,5 @@
     summary_file: ''
     # Write per-step wall-clock times (joint state out, command in) to this .npz at exit, for the latency breakdown (rfpt-run --trace); empty: off; any string (read-only)
     loop_trace_file: ''
+    # Hold a Linux PM QoS request (/dev/cpu_dma_latency) while the node runs: no CPU enters an idle state that takes longer than this to leave, so the loop thread wakes and runs at once (0: the CPUs poll when idle, the lowest latency and the most power; docs/TIMING.md). Needs write access to the device (root, or a udev rule: docs/BENCH.md); refused, the node runs on without it and says why. -1 leaves the system as it is [µs]; int in [-1, 2000000000] (read-only)
+    cpu_dma_latency_us: -1

@@ -80,6 +80,7 @@ from std_srvs.srv import Trigger
 from rfpt_common.contract import COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
 from rfpt_common.looptrace import LoopTrace
+from rfpt_common.realtime import CpuDmaLatency
 from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
                                          set_timer_period)
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
@@ -120,6 +121,11 @@ class BridgeNode(LifecycleNode):
         self.stale_ns = int(values['command_stale_s'] * 1e9)
         self.arm_timeout_s = values['arm_timeout_s']
         self.summary_file = values['summary_file']
+        # for the node's life: the reader thread wakes from idle CPUs (docs/TIMING.md)
+        self.cpu_latency = CpuDmaLatency(values['cpu_dma_latency_us'])
+        if self.cpu_latency.latency_us >= 0:
+            log = self.get_logger().info if self.cpu_latency.held else self.get_logger().warning
+            log(f'cpu_dma_latency: {self.cpu_latency.describe()}')
         self.js_pub = self.create_publisher(JointState, JOINT_STATES.name, JOINT_STATES.pub_qos.profile)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
         # loop topics as exact CDR (rfpt_common.cdr), like the controller and simulator nodes
@@ -488,6 +494,7 @@ class BridgeNode(LifecycleNode):
         # the run's samples: joint states published (TLM frames after duration_s are counted in
         # tlm_frames but not published)
         out['joint_states_published'] = self.publish_latency.count
+        out['cpu_dma_latency'] = self.cpu_latency.summary()
         return out
 
     def diagnostics_callback(self) -> None:
@@ -518,6 +525,7 @@ class BridgeNode(LifecycleNode):
         for name in ('cmd_latency_us', 'publish_latency_us'):
             for k, v in s[name].items():
                 flat[f"{name[:-3]}_{k}{'_us' if k != 'count' else ''}"] = v
+        flat['cpu_dma_latency'] = self.cpu_latency.describe()
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                      for k, v in flat.items()]
         arr = DiagnosticArray(status=[st])
@@ -533,6 +541,7 @@ class BridgeNode(LifecycleNode):
             with open(self.summary_file, 'w', encoding='utf-8') as fh:
                 json.dump(summary, fh)
         print(f'rfpt-bridge: summary {json.dumps(summary)}', flush=True)
+        self.cpu_latency.release()
 
 
 def disarm_at_exit(node: BridgeNode) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from rfpt_common.facts import ENCODER_COUNTS_PER_REV, JOINT_NAME, TRAJECTORY_AMPLITUDE_RAD
 from rfpt_common.paramspec import ParamSpec, ParamTable
+from rfpt_common.realtime import CPU_DMA_LATENCY_PARAM
 
 P = ParamSpec
 
@@ -68,6 +69,7 @@ BRIDGE_PARAMS = ParamTable('Serial bridge node (rfpt_bridge.bridge_node)', [
     P('stamp_map_size', int, 256, '', 'Joint-state stamps remembered for matching commands to '
       'telemetry seq numbers (256 = 256 ms at 1 kHz)', min=8, max=65536, read_only=True),
     P('diagnostics_period_s', float, 1.0, 's', 'Period of /diagnostics', min=0.01, max=60.0),
+    CPU_DMA_LATENCY_PARAM,
     P('arm_timeout_s', float, 0.2, 's', 'Activate, deactivate, ~/arm and ~/disarm wait this long for telemetry showing '
       'the new state', min=0.005, max=10.0),
     P('write_timeout_s', float, 0.005, 's', 'A write that blocks longer is abandoned (counted); '

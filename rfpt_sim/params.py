@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from rfpt_common.facts import DT_S, ENCODER_COUNTS_PER_REV, JOINT_NAME, TRAJECTORY_AMPLITUDE_RAD
 from rfpt_common.paramspec import ParamSpec, ParamTable
+from rfpt_common.realtime import CPU_DMA_LATENCY_PARAM
 
 P = ParamSpec
 
@@ -147,4 +148,5 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
       read_only=True),
     P('loop_trace_file', str, '', '', 'Write per-step wall-clock times (joint state out, command in) to this '
       '.npz at exit, for the latency breakdown (rfpt-run --trace); empty: off', read_only=True),
+    CPU_DMA_LATENCY_PARAM,
 ])

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfpt_common.realtime import reduce_timer_slack
+from rfpt_common.realtime import CpuDmaLatency, reduce_timer_slack
 from rfpt_common.stats import percentile_summary
 from rfpt_common.contract import CLOCK, COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
@@ -66,6 +66,11 @@ class SimNode(Node):
         self.start_timeout_s = values['start_timeout_s']
         self.wait_for_subscribers = values['wait_for_subscribers']
         self.summary_file = values['summary_file']
+        # for the run: the 1 kHz thread wakes from idle CPUs (docs/TIMING.md)
+        self.cpu_latency = CpuDmaLatency(values['cpu_dma_latency_us'])
+        if self.cpu_latency.latency_us >= 0:
+            log = self.get_logger().info if self.cpu_latency.held else self.get_logger().warning
+            log(f'cpu_dma_latency: {self.cpu_latency.describe()}')
         self._wall_offset_ns = 0  # realtime: wall time of a tick = its stamp + this
         self.trace = LoopTrace(values['loop_trace_file'], {'tick': ('stamp_ns', 'due_ns', 'published_ns'),
                                                            'command': ('stamp_ns', 'arrival_ns')})
@@ -145,6 +150,7 @@ class SimNode(Node):
                     json.dump(summary, fh)
             self.diagnostics_callback()
             self.get_logger().info(f'sim finished: {json.dumps(summary)}')
+            self.cpu_latency.release()
             self.done.set()
 
     def summary(self) -> dict:
@@ -155,6 +161,7 @@ class SimNode(Node):
         out['miss_ratio'] = out['deadline_misses'] / max(out['steps'], 1)
         out['failed'] = self.failed
         out['interrupted'] = self.interrupted
+        out['cpu_dma_latency'] = self.cpu_latency.summary()
         return out
 
     # ------------------------------------------------------------------ lockstep
@@ -359,8 +366,9 @@ class SimNode(Node):
         st.level = DiagnosticStatus.ERROR if self.failed else (
             DiagnosticStatus.WARN if s['command_timeouts'] else DiagnosticStatus.OK)
         st.message = self.failed or f'{self.mode}: step {self.k}'
-        flat = {k: v for k, v in s.items() if k != 'latency_us'}
+        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
         flat.update({f'latency_{k}_us': v for k, v in s['latency_us'].items()})
+        flat['cpu_dma_latency'] = self.cpu_latency.describe()
         flat['applied_pwm'] = self.plant.applied_pwm
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v)) for k, v in flat.items()]
         arr = DiagnosticArray(status=[st])

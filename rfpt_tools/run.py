@@ -40,10 +40,11 @@ from rfpt_tools.lifecycle_client import LifecycleClient
 DEFAULT_DOMAIN_ID = 42
 
 
-def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1, trace_dir: str | None = None) -> str:
+def _params_yaml(cfg, mode: str, summary_file: str, subscribers: int = 1, trace_dir: str | None = None,
+                 cpu_dma_latency_us: int = -1) -> str:
     """One ROS parameter file with the resolved controller and sim sections."""
     sim_node = dict(SIM_NODE_PARAMS.defaults(), mode=mode, duration_s=cfg.seconds, summary_file=summary_file,
-                    wait_for_subscribers=subscribers)
+                    wait_for_subscribers=subscribers, cpu_dma_latency_us=cpu_dma_latency_us)
     ctrl_values = CONTROLLER_NODE_PARAMS.defaults()
     if trace_dir:
         sim_node['loop_trace_file'] = os.path.join(trace_dir, 'sim-trace.npz')
@@ -214,7 +215,8 @@ def _stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None
 def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, progress: bool = True,
                     timeout_s: float | None = None, log_dir: str | None = None, record: str | None = None,
                     plant: str = 'sim', port: str | None = None, trace: bool = False,
-                    overwrite: bool = False, namespace: str = '', separate_controller: bool = False) -> dict:
+                    overwrite: bool = False, namespace: str = '', separate_controller: bool = False,
+                    cpu_dma_latency_us: int | None = None) -> dict:
     """Run controller + simulator nodes for ``cfg.seconds``; return indices and loop statistics.
 
     With ``record`` a recorder process (``rfpt-record``) writes every testbench topic to that MCAP
@@ -229,6 +231,11 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     :func:`~rfpt_common.looptrace.bridge_breakdown`).
 
     ``namespace``: the bench's ROS namespace (``'/b1'``; default the root namespace).
+
+    ``cpu_dma_latency_us``: the PM QoS request the node timing the loop (the simulator, or the
+    bridge) holds while it runs (``cpu_dma_latency_us`` of docs/PARAMETERS.md); None: 0 in realtime
+    (the CPUs stay out of idle states, docs/TIMING.md), -1 (nothing) in lockstep. The result says
+    what was held under ``cpu_dma_latency``.
 
     ``plant``: ``'sim'`` (the simulator node), ``'emulator'`` (the firmware core on a
     pseudo-terminal driving the same plant, behind the serial bridge) or ``'serial'`` (the real
@@ -248,6 +255,8 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     if plant == 'serial' and not port:
         raise ValueError('--plant serial needs --port PATH (e.g. /dev/serial/by-id/usb-Teensyduino_...)')
     namespace = normalize_namespace(namespace)
+    if cpu_dma_latency_us is None:
+        cpu_dma_latency_us = 0 if mode == 'realtime' else -1
     env = ros_environment(domain_id)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -263,19 +272,20 @@ def run_closed_loop(cfg, mode: str = 'lockstep', domain_id: int | None = None, p
     tmp = tempfile.mkdtemp(prefix='rfpt-run-')
     # on failure the directory stays: the error message points at the node logs in it
     out = _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace, overwrite,
-                  namespace, plant != 'sim' and not separate_controller)
+                  namespace, plant != 'sim' and not separate_controller, cpu_dma_latency_us)
     shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 
 def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant, port, trace, overwrite,
-            namespace, composed) -> dict:
+            namespace, composed, cpu_dma_latency_us=-1) -> dict:
     logs = log_dir or tmp
     os.makedirs(logs, exist_ok=True)
     summary_file = os.path.join(tmp, 'sim-summary.json')
     params = os.path.join(tmp, 'params.yaml')
     with open(params, 'w', encoding='utf-8') as fh:
-        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1, logs if trace else None))
+        fh.write(_params_yaml(cfg, mode, summary_file, 2 if record else 1, logs if trace else None,
+                              cpu_dma_latency_us))
     py = sys.executable
     bench = bench_ros_args(namespace)
     # lockstep: the sim publishes the clock; its consumers follow it (the sim itself does not)
@@ -294,7 +304,8 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
     try:
         if composed:   # one process: bridge + controller (rfpt_tools.bridge_controller)
             sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
-                                     bench, logs if trace else '', controller_params=params)
+                                     bench, logs if trace else '', controller_params=params,
+                                     cpu_dma_latency_us=cpu_dma_latency_us)
             ctrl, ctrl_log_name, ctrl_what = sim, sim_log.name, 'bridge + controller process'
         else:
             ctrl = subprocess.Popen([py, '-m', 'rfpt_controller.controller_node', '--ros-args', '--params-file',
@@ -335,7 +346,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
         else:
             if not composed:
                 sim, emu = _start_bridge(cfg, plant, port, tmp, env, sim_log, link_summary_file, board_summary_file,
-                                         bench, logs if trace else '')
+                                         bench, logs if trace else '', cpu_dma_latency_us=cpu_dma_latency_us)
             bridge_lifecycle = LifecycleClient(collector.node, 'bridge')
             # the managed bridge: configure (open the port), and once the controller answers its joint
             # states, activate (ARM): the MCU watchdog (100 ms without a command) cannot trip before
@@ -428,7 +439,8 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
                 'spring': cfg.plant['spring_enabled'], 'mode': mode, 'controller_steps_received': int(stamps.size),
                 'missing_internals': int(max(n - stamps.size, 0)), 'domain_id': int(env['ROS_DOMAIN_ID']),
                 'namespace': namespace or '/',
-                'command_delay_fraction': final_delay})
+                'command_delay_fraction': final_delay,
+                'cpu_dma_latency': sim_summary.get('cpu_dma_latency')})
     if plant != 'sim':
         out.update({k: sim_summary[k] for k in ('deadline_misses', 'miss_ratio', 'latency_us', 'link', 'board')})
         out['controller_process'] = 'bridge' if composed else 'separate'
@@ -466,7 +478,7 @@ def _run_in(tmp, cfg, mode, env, n, timeout_s, progress, log_dir, record, plant,
 
 
 def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summary_file, bench=(), trace_dir='',
-                  controller_params=''):
+                  controller_params='', cpu_dma_latency_us=-1):
     """Emulated board (optional) and serial bridge processes in place of the simulator node.
 
     ``trace_dir``: where the board and the bridge write their loop traces (``''``: no trace).
@@ -492,6 +504,7 @@ def _start_bridge(cfg, plant, port, tmp, env, log, link_summary_file, board_summ
     # stops by itself, so nothing of the stop (the board echoing PWM 0) reaches the controller,
     # the recording or the indices
     params = {'configure_on_start': False, 'summary_file': link_summary_file, 'duration_s': cfg.seconds,
+              'cpu_dma_latency_us': cpu_dma_latency_us,
               'initial_position_rad': cfg.plant['initial_position_rad'],
               'counts_per_rev': cfg.plant['encoder_counts_per_rev']}
     if trace_dir:
@@ -530,7 +543,8 @@ def _bridge_summary(link_file: str, board_file: str | None) -> dict:
     return {'steps': link['joint_states_published'],
             'deadline_misses': board.get('deadline_misses') if board else None,
             'miss_ratio': board.get('miss_ratio') if board else None,
-            'latency_us': {k: lat.get(k) for k in ('p50', 'p99', 'max')}, 'link': link, 'board': board}
+            'latency_us': {k: lat.get(k) for k in ('p50', 'p99', 'max')}, 'link': link, 'board': board,
+            'cpu_dma_latency': link.get('cpu_dma_latency')}
 
 
 def main(args=None) -> int:
@@ -559,9 +573,17 @@ def main(args=None) -> int:
     ap.add_argument('--separate-controller', action='store_true',
                     help='--plant serial|emulator: the controller in its own process, commands over DDS (default: '
                          'in the bridge\'s process, rfpt-bridge-controller, the CMD written from the serial reader)')
+    ap.add_argument('--cpu-dma-latency-us', type=int, metavar='US',
+                    help='realtime: the Linux PM QoS request (/dev/cpu_dma_latency) the node timing the loop holds '
+                         'while it runs; no CPU enters an idle state slower to leave than this (default 0 in '
+                         'realtime: the CPUs poll when idle, docs/TIMING.md; -1: leave the system as it is)')
     ns = ap.parse_args(args)
     try:
         cfg = config_from_args(ns)
+        if ns.cpu_dma_latency_us is not None:
+            from rfpt_common.realtime import CPU_DMA_LATENCY_PARAM
+
+            CPU_DMA_LATENCY_PARAM.coerce(ns.cpu_dma_latency_us)
         if ns.domain_id is not None and not 0 <= ns.domain_id <= 232:
             raise ParamError('domain_id', f'must be in [0, 232], got {ns.domain_id}')
         try:
@@ -585,7 +607,8 @@ def main(args=None) -> int:
         res = run_closed_loop(cfg, ns.mode, ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
                               record=ns.record, plant=ns.plant, port=ns.port, trace=ns.trace,
                               overwrite=ns.overwrite, namespace=ns.namespace,
-                              separate_controller=ns.separate_controller)
+                              separate_controller=ns.separate_controller,
+                              cpu_dma_latency_us=ns.cpu_dma_latency_us)
     except (RuntimeError, ValueError) as exc:
         print(f'rfpt-run: error: {exc}', file=sys.stderr)
         return 1
@@ -608,6 +631,10 @@ def main(args=None) -> int:
             lat = res['latency_us']
             line += (f"\n  {res['plant']}: deadline misses {res['deadline_misses']} ({100 * res['miss_ratio']:.2f} %), "
                      f"latency p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+            held = res.get('cpu_dma_latency') or {}
+            if held.get('requested_us', -1) >= 0:
+                line += (f"\n  cpu_dma_latency: {held['requested_us']} us "
+                         + ('held' if held['held'] else f"refused ({held['reason']}): idle CPUs wake slower"))
         if res.get('latency_breakdown_us'):
             line += '\n  latency legs p50/p99 [us]: ' + ', '.join(
                 f"{k} {v['p50']:.0f}/{v['p99']:.0f}" for k, v in res['latency_breakdown_us'].items()

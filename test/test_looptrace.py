@@ -91,6 +91,18 @@ def test_realtime_run_reports_the_latency_legs():
         assert 0.0 <= legs[leg]['p50'] < legs['total']['p50']
     # the same events as the sim's own latency statistics
     assert legs['total']['p50'] == pytest.approx(res['latency_us']['p50'], rel=0.2)
+    _assert_cpu_latency_requested(res)
+
+
+def _assert_cpu_latency_requested(res):
+    """rfpt-run's realtime default: the node timing the loop asked for cpu_dma_latency 0 and says
+    whether it holds it (where the device is writable, it must)."""
+    from rfpt_common.realtime import CPU_DMA_LATENCY_PATH
+
+    held = res['cpu_dma_latency']
+    assert held['requested_us'] == 0, held
+    assert held['held'] == os.access(CPU_DMA_LATENCY_PATH, os.W_OK), held
+    assert held['held'] or held['reason'], held
 
 
 def test_bridge_breakdown_of_the_controller_in_the_bridge_process():
@@ -133,5 +145,6 @@ def test_emulator_run_reports_the_serial_legs_and_keeps_the_traces(tmp_path, sep
     assert legs['total']['count'] > 500
     assert legs['total']['p50'] > 0.0
     assert legs['command_delay_fraction'] == pytest.approx(legs['total']['p50'] / 1000.0)
+    _assert_cpu_latency_requested(res)
     assert {p.name for p in tmp_path.glob('*-trace.npz')} == {'board-trace.npz', 'bridge-trace.npz',
                                                               'controller-trace.npz'}

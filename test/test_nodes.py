@@ -196,6 +196,7 @@ def test_lockstep_run_equals_offline_experiment(latency_s):
     live = run_closed_loop(cfg, 'lockstep', int(os.environ['ROS_DOMAIN_ID']), progress=False)
     offline = run_experiment(cfg, keep_series=False)
     assert live['missing_internals'] == 0 and live['steps_run'] == 2000
+    assert live['cpu_dma_latency'] == {'requested_us': -1, 'held': False, 'reason': ''}   # lockstep: nothing
     for key in ('e_max', 'mu_e', 'sigma_e'):
         assert live[key] == pytest.approx(offline[key], rel=1e-9), key
 
