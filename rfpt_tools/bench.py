@@ -10,11 +10,13 @@ Every figure is measured in this run, next to a peer measured the same way in th
 (d) the realtime 1 kHz loop: latency p50/p99/max and deadline misses;
 (e) the recorder: messages/s and drops at 3 topics x 1 kHz (when the recorder is available);
 (f) the same controller step back to back (peer) and once per millisecond after a sleep, as the
-    1 kHz loop runs it: what waking up costs on this machine (docs/TIMING.md);
+    1 kHz loop runs it, with and without a PM QoS CPU-latency request of 0 held: what waking up
+    costs on this machine, and what keeping idle CPUs polling saves of it (docs/TIMING.md);
 (g) the hardware path with the emulated board (firmware core on a pseudo-terminal, serial bridge,
     controller; s = 3, spring) in real time: estimated command delay f̂, command latency (board
-    tick → CMD at the board) p50/p99 and its legs, deadline misses, e_max — against the lockstep
-    run of the same configuration measured right after it (docs/TIMING.md).
+    tick → CMD at the board) p50/p99 and its legs, deadline misses, e_max — against the same run
+    without the PM QoS request and the lockstep run of the same configuration measured right after
+    it (docs/TIMING.md).
 """
 from __future__ import annotations
 
@@ -112,29 +114,40 @@ def bench_controller_step(n: int = 20000, warmup: int = 500) -> dict:
 
 
 def bench_cold_step(n: int = 3000, sleep_s: float = 7e-4) -> dict:
-    """(f) µs per controller (and plant) step: back to back vs after a ``sleep_s`` sleep each."""
+    """(f) µs per controller (and plant) step: back to back vs after a ``sleep_s`` sleep each, and
+    after the same sleep with a PM QoS CPU-latency request of 0 held (the CPUs poll when idle:
+    rfpt_common.realtime.CpuDmaLatency, what rfpt-run's realtime loops hold by default)."""
+    from rfpt_common.realtime import CpuDmaLatency
     from rfpt_controller.controller import RfptController
     from rfpt_sim.plant import GearMotorPlant
 
     clock = time.perf_counter_ns
     out = {}
-    for key, pause in (('hot', 0.0), ('after_sleep', sleep_s), ('hot_again', 0.0)):
-        ctrl = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0})
-        plant = GearMotorPlant({'spring_enabled': True})
-        tc, tp = [], []
-        for k in range(n):
-            if pause:
-                time.sleep(pause)
-            t0 = clock()
-            pwm = ctrl.step(k * 1e-3, plant.measured_position_rad(), plant.applied_pwm, plant.edge_velocity_rad_s())
-            t1 = clock()
-            plant.step(pwm)
-            tc.append(t1 - t0)
-            tp.append(clock() - t1)
+    for key, pause, hold in (('hot', 0.0, False), ('after_sleep', sleep_s, False),
+                             ('after_sleep_idle_poll', sleep_s, True), ('hot_again', 0.0, False)):
+        with CpuDmaLatency(0 if hold else -1) as held:
+            if hold and not held.held:
+                out['idle_poll_refused'] = held.reason
+                continue
+            ctrl = RfptController({'deformation_start_step': 0, 'multistep_start_step': 0})
+            plant = GearMotorPlant({'spring_enabled': True})
+            tc, tp = [], []
+            for k in range(n):
+                if pause:
+                    time.sleep(pause)
+                t0 = clock()
+                pwm = ctrl.step(k * 1e-3, plant.measured_position_rad(), plant.applied_pwm,
+                                plant.edge_velocity_rad_s())
+                t1 = clock()
+                plant.step(pwm)
+                tc.append(t1 - t0)
+                tp.append(clock() - t1)
         out[f'step_{key}_us'] = percentiles(tc[200:])
         out[f'plant_{key}_us'] = percentiles(tp[200:])
     hot = min(out['step_hot_us']['p50'], out['step_hot_again_us']['p50'])
     out['ratio_after_sleep_vs_hot'] = out['step_after_sleep_us']['p50'] / hot
+    if 'step_after_sleep_idle_poll_us' in out:
+        out['ratio_after_sleep_idle_poll_vs_hot'] = out['step_after_sleep_idle_poll_us']['p50'] / hot
     return {'cold_step': out}
 
 
@@ -183,9 +196,10 @@ def bench_realtime(seconds: float, domain_id: int) -> dict:
 
 def bench_emulator(seconds: float, domain_id: int) -> dict:
     """(g) emulated board + bridge with the controller in its process (``rfpt-bridge-controller``)
-    in real time, then the same with the controller in its own process, the realtime simulator and
-    lockstep of the same configuration (peers: the two-process layout, the serial path's target
-    and its reference)."""
+    in real time, then the same without the PM QoS CPU-latency request, the same with the
+    controller in its own process, the realtime simulator and lockstep of the same configuration
+    (peers: the idle CPUs left alone, the two-process layout, the serial path's target and its
+    reference)."""
     from rfpt_sim.experiment import ExperimentConfig
     from rfpt_tools.run import run_closed_loop
 
@@ -197,6 +211,10 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
 
     load = [os.getloadavg()[0]]
     rt = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True)
+    load.append(os.getloadavg()[0])
+    # peer: the same without the PM QoS request (idle CPUs may halt between samples)
+    free = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True,
+                           cpu_dma_latency_us=-1)
     load.append(os.getloadavg()[0])
     sep = run_closed_loop(config(), 'realtime', domain_id, progress=False, plant='emulator', trace=True,
                           separate_controller=True)
@@ -214,6 +232,14 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
         'bridge_cmd_latency_us': rt['latency_us'], 'deadline_misses': rt['deadline_misses'],
         'miss_ratio': rt['miss_ratio'], 'e_max': rt['e_max'], 'mu_e': rt['mu_e'],
         'latched_faults_seen': rt['link'].get('latched_faults_seen'),
+        'cpu_dma_latency': rt['cpu_dma_latency'],
+        'without_cpu_dma_latency': {'e_max': free['e_max'], 'mu_e': free['mu_e'],
+                                    'command_delay_fraction': free['command_delay_fraction'],
+                                    'latency_us': {k: free['latency_breakdown_us']['total'][k]
+                                                   for k in ('p50', 'p99', 'max')},
+                                    'legs_p50_us': {k: v['p50'] for k, v in free['latency_breakdown_us'].items()
+                                                    if isinstance(v, dict) and k != 'total'},
+                                    'e_max_ratio': free['e_max'] / ls['e_max']},
         'separate_controller': {'e_max': sep['e_max'], 'mu_e': sep['mu_e'],
                                 'command_delay_fraction': sep['command_delay_fraction'],
                                 'latency_us': {k: sep['latency_breakdown_us']['total'][k] for k in ('p50', 'p99', 'max')},
@@ -318,8 +344,8 @@ def main(args=None) -> int:
         from rfpt_bridge.fw_core import default_library_path
 
         if default_library_path().is_file():
-            log(f'[bench] (g) emulated board + bridge(+controller), realtime {ns.emulator_seconds:g} s, then the '
-                'two-process layout, the realtime sim and lockstep ...')
+            log(f'[bench] (g) emulated board + bridge(+controller), realtime {ns.emulator_seconds:g} s, then '
+                'without the PM QoS request, the two-process layout, the realtime sim and lockstep ...')
             out.update(bench_emulator(ns.emulator_seconds, ns.domain_id))
         else:
             log('[bench] (g) skipped: librfpt_fw.so not built (scripts/build-firmware-host.sh)')
