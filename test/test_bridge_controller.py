@@ -242,6 +242,11 @@ def test_one_process_two_nodes_each_with_its_parameters_enable_and_retuning(tmp_
         assert ctrl.get(['lambda_per_s']) == {'lambda_per_s': 12.0}
         ok, reason = bridge.set('pwm_limit', 100000)
         assert not ok and bridge.get(['pwm_limit']) == {'pwm_limit': 200}
+        # the joint is the bridge's (read-only): the controller refuses another one at run time
+        # (answering another joint it would refuse every sample), and takes its own as a no-op
+        ok, reason = ctrl.set('joint_name', 'wrist')
+        assert not ok and 'joint_name' in reason and ctrl.get(['joint_name']) == {'joint_name': 'motor'}
+        assert ctrl.set('joint_name', 'motor') == (True, '')
         # ~/enable false: the controller answers 0 and the board drives 0
         client = node.create_client(SetBool, '/controller/enable')
         assert client.wait_for_service(timeout_sec=10.0)
