@@ -15,7 +15,16 @@ class LifecycleClient:
     A request sent right after the service is discovered can be lost (the server has not matched the
     client's request writer yet; services are volatile), so an unanswered request is checked against
     ``~/get_state`` and sent again.
+
+    The wait for the services is bounded by :attr:`READY_WAIT_S`: after that the requests go out
+    anyway. Fast DDS on Jazzy can keep ``service_is_ready()`` false for good although the server
+    answers (its graph cache misses an update of the server's participant: ros2/rmw_fastrtps#792;
+    once in a fresh-clone CI run, 30 s with the bridge up and its parameter services answering the
+    recorder).
     """
+
+    #: How long to wait for ``service_is_ready()`` before sending the requests regardless [s].
+    READY_WAIT_S = 3.0
 
     TRANSITIONS = {'configure': (1, 'inactive'), 'cleanup': (2, 'unconfigured'), 'activate': (3, 'active'),
                    'deactivate': (4, 'inactive')}
@@ -54,12 +63,14 @@ class LifecycleClient:
         """Request ``transition``; raise RuntimeError if it is refused, fails or times out."""
         transition_id, goal = self.TRANSITIONS[transition]
         deadline = time.monotonic() + timeout_s
+        ready_by = min(time.monotonic() + self.READY_WAIT_S, deadline)
         while not (self._client.service_is_ready() and self._get.service_is_ready()):
             if alive is not None and alive.poll() is not None:
                 raise RuntimeError(f'{self._target} exited with {alive.returncode} before {transition}')
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'{self._target}: no lifecycle service within {timeout_s:g} s')
+            if time.monotonic() > ready_by:
+                break   # send anyway: an unanswered request is retried until the deadline
             time.sleep(0.02)
+        answered = False
         while time.monotonic() < deadline:
             if alive is not None and alive.poll() is not None:
                 raise RuntimeError(f'{self._target} exited with {alive.returncode} during {transition}')
@@ -69,8 +80,11 @@ class LifecycleClient:
             if res is not None and res.success:
                 return
             state = self.state()
+            answered = answered or res is not None or state is not None
             if state == goal:
                 return  # an earlier, unanswered request did it
             if res is not None:
                 raise RuntimeError(f'{self._target}: {transition} failed in state {state} (see its log)')
+        if not answered:
+            raise RuntimeError(f'{self._target}: no lifecycle service answered within {timeout_s:g} s')
         raise RuntimeError(f'{self._target}: {transition} not answered within {timeout_s:g} s')

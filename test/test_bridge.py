@@ -564,3 +564,30 @@ class TestLifecycle:
             ctl.pwm = None
             node.destroy_node()
             rclpy.shutdown(context=ctx)
+
+    def test_a_graph_that_never_shows_the_service_does_not_stop_a_transition(self, managed_rig):
+        # Fast DDS's graph cache can miss the server for good (ros2/rmw_fastrtps#792; once in CI:
+        # 30 s with the bridge answering other clients): after READY_WAIT_S the requests go out anyway
+        from rfpt_tools.lifecycle_client import LifecycleClient
+
+        ctx = rclpy.context.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node('bridge_lifecycle_blind_test', context=ctx)
+        try:
+            life = LifecycleClient(node, 'bridge')
+            life.READY_WAIT_S = 0.5
+            wait_for(lambda: life.state() == 'unconfigured', 15.0, 'the bridge unconfigured')
+            life._client.service_is_ready = life._get.service_is_ready = lambda: False
+            t0 = time.monotonic()
+            life.change('configure', timeout_s=15.0, alive=managed_rig.bridge)
+            assert life.state() == 'inactive' and time.monotonic() - t0 < 10.0
+            life.change('cleanup', timeout_s=15.0, alive=managed_rig.bridge)
+            assert life.state() == 'unconfigured'
+            # and a target that is not there is still reported as such, after the deadline
+            ghost = LifecycleClient(node, 'no_such_bridge')
+            ghost.READY_WAIT_S = 0.2
+            with pytest.raises(RuntimeError, match='no lifecycle service answered'):
+                ghost.change('configure', timeout_s=3.0)
+        finally:
+            node.destroy_node()
+            rclpy.shutdown(context=ctx)
