@@ -80,9 +80,8 @@ from std_srvs.srv import Trigger
 from rfpt_common.contract import COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
 from rfpt_common.looptrace import LoopTrace
-from rfpt_common.realtime import CpuDmaLatency
 from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
-                                         set_timer_period)
+                                         hold_cpu_dma_latency, set_timer_period)
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_joint_state_fields
 from rfpt_common.stats import LatencyHistogram
 
@@ -122,10 +121,7 @@ class BridgeNode(LifecycleNode):
         self.arm_timeout_s = values['arm_timeout_s']
         self.summary_file = values['summary_file']
         # for the node's life: the reader thread wakes from idle CPUs (docs/TIMING.md)
-        self.cpu_latency = CpuDmaLatency(values['cpu_dma_latency_us'])
-        if self.cpu_latency.latency_us >= 0:
-            log = self.get_logger().info if self.cpu_latency.held else self.get_logger().warning
-            log(f'cpu_dma_latency: {self.cpu_latency.describe()}')
+        self.cpu_latency = hold_cpu_dma_latency(self, values['cpu_dma_latency_us'])
         self.js_pub = self.create_publisher(JointState, JOINT_STATES.name, JOINT_STATES.pub_qos.profile)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.pub_qos.profile)
         # loop topics as exact CDR (rfpt_common.cdr), like the controller and simulator nodes

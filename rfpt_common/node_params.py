@@ -14,6 +14,7 @@ from rclpy.node import Node
 
 from rfpt_common.cliutil import closest_name
 from rfpt_common.paramspec import ParamError, ParamSpec, ParamTable
+from rfpt_common.realtime import CpuDmaLatency
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -221,6 +222,16 @@ def bench_ros_args(namespace: str | None) -> list[str]:
 def diagnostic_status_name(node: Node, task: str) -> str:
     """``/b1/controller: loop``: a status name from the fully qualified node name, unique per bench."""
     return f'{node.get_fully_qualified_name()}: {task}'
+
+
+def hold_cpu_dma_latency(node: Node, latency_us: int) -> CpuDmaLatency:
+    """Hold the node's ``cpu_dma_latency_us`` request and log what came of it (info if held,
+    warning with the reason if refused, nothing if not requested)."""
+    request = CpuDmaLatency(latency_us)
+    if request.latency_us >= 0:
+        log = node.get_logger().info if request.held else node.get_logger().warning
+        log(f'cpu_dma_latency: {request.describe()}')
+    return request
 
 
 def set_timer_period(timer, period_s: float) -> None:

@@ -28,13 +28,14 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfpt_common.realtime import CpuDmaLatency, reduce_timer_slack
+from rfpt_common.realtime import reduce_timer_slack
 from rfpt_common.stats import percentile_summary
 from rfpt_common.contract import CLOCK, COMMAND, DIAGNOSTICS, JOINT_STATES, stamp_to_ns
 from rfpt_common.fast_loop import DirectSubscription, run_loop_node
 from rfpt_common.looptrace import LoopTrace
 from rfpt_common.cdr import CdrError, decode_joint_state, encode_clock, encode_joint_state_fields
-from rfpt_common.node_params import ValidatedParams, declare_tables, diagnostic_status_name, handle_help
+from rfpt_common.node_params import (ValidatedParams, declare_tables, diagnostic_status_name, handle_help,
+                                     hold_cpu_dma_latency)
 
 from rfpt_sim.params import PLANT_PARAMS, SIM_NODE_PARAMS
 from rfpt_sim.plant import GearMotorPlant
@@ -67,10 +68,7 @@ class SimNode(Node):
         self.wait_for_subscribers = values['wait_for_subscribers']
         self.summary_file = values['summary_file']
         # for the run: the 1 kHz thread wakes from idle CPUs (docs/TIMING.md)
-        self.cpu_latency = CpuDmaLatency(values['cpu_dma_latency_us'])
-        if self.cpu_latency.latency_us >= 0:
-            log = self.get_logger().info if self.cpu_latency.held else self.get_logger().warning
-            log(f'cpu_dma_latency: {self.cpu_latency.describe()}')
+        self.cpu_latency = hold_cpu_dma_latency(self, values['cpu_dma_latency_us'])
         self._wall_offset_ns = 0  # realtime: wall time of a tick = its stamp + this
         self.trace = LoopTrace(values['loop_trace_file'], {'tick': ('stamp_ns', 'due_ns', 'published_ns'),
                                                            'command': ('stamp_ns', 'arrival_ns')})

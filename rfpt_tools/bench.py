@@ -194,6 +194,12 @@ def bench_realtime(seconds: float, domain_id: int) -> dict:
                          'mu_e': res['mu_e'], 'seconds': seconds}}
 
 
+def _total_latency_us(res: dict) -> dict:
+    """p50 / p99 / max of a traced emulator run's board latency (TLM written → CMD at the board)."""
+    total = res['latency_breakdown_us']['total']
+    return {k: total[k] for k in ('p50', 'p99', 'max')}
+
+
 def bench_emulator(seconds: float, domain_id: int) -> dict:
     """(g) emulated board + bridge with the controller in its process (``rfpt-bridge-controller``)
     in real time, then the same without the PM QoS CPU-latency request, the same with the
@@ -226,7 +232,7 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
     legs = rt['latency_breakdown_us']
     return {'emulator': {
         'seconds': seconds, 'command_delay_fraction': rt['command_delay_fraction'],
-        'latency_us': {k: legs['total'][k] for k in ('p50', 'p99', 'max')},
+        'latency_us': _total_latency_us(rt),
         'late_ratio': legs['late_ratio'],
         'legs_p50_us': {k: v['p50'] for k, v in legs.items() if isinstance(v, dict) and k != 'total'},
         'bridge_cmd_latency_us': rt['latency_us'], 'deadline_misses': rt['deadline_misses'],
@@ -235,14 +241,13 @@ def bench_emulator(seconds: float, domain_id: int) -> dict:
         'cpu_dma_latency': rt['cpu_dma_latency'],
         'without_cpu_dma_latency': {'e_max': free['e_max'], 'mu_e': free['mu_e'],
                                     'command_delay_fraction': free['command_delay_fraction'],
-                                    'latency_us': {k: free['latency_breakdown_us']['total'][k]
-                                                   for k in ('p50', 'p99', 'max')},
+                                    'latency_us': _total_latency_us(free),
                                     'legs_p50_us': {k: v['p50'] for k, v in free['latency_breakdown_us'].items()
                                                     if isinstance(v, dict) and k != 'total'},
                                     'e_max_ratio': free['e_max'] / ls['e_max']},
         'separate_controller': {'e_max': sep['e_max'], 'mu_e': sep['mu_e'],
                                 'command_delay_fraction': sep['command_delay_fraction'],
-                                'latency_us': {k: sep['latency_breakdown_us']['total'][k] for k in ('p50', 'p99', 'max')},
+                                'latency_us': _total_latency_us(sep),
                                 'latched_faults_seen': sep['link'].get('latched_faults_seen'),
                                 'e_max_ratio': sep['e_max'] / ls['e_max']},
         'sim_realtime': {'e_max': sim['e_max'], 'mu_e': sim['mu_e'],

@@ -10,6 +10,7 @@ domain is private to this module (pid-derived, localhost discovery only).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -506,6 +507,21 @@ class TestCorruptedLink:
 
 
 # ================================================================================================
+@contextlib.contextmanager
+def _lifecycle_client(node_name: str):
+    """A LifecycleClient for /bridge on a node of its own context (closed after)."""
+    from rfpt_tools.lifecycle_client import LifecycleClient
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node(node_name, context=ctx)
+    try:
+        yield LifecycleClient(node, 'bridge')
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 @pytest.fixture(scope='class')
 def managed_rig(tmp_path_factory, controller):
     rig = Rig(tmp_path_factory.mktemp('managed'), controller, bridge_params={'configure_on_start': False})
@@ -520,61 +536,50 @@ class TestLifecycle:
     """The bridge as a managed node, driven like rfpt-run (and ``ros2 lifecycle set``) drive it."""
 
     def test_configure_activate_deactivate(self, managed_rig, controller):
-        from rfpt_tools.lifecycle_client import LifecycleClient
-
         ctl = controller
-        ctx = rclpy.context.Context()
-        rclpy.init(context=ctx)
-        node = rclpy.create_node('bridge_lifecycle_test', context=ctx)
-        try:
-            life = LifecycleClient(node, 'bridge')
-            ctl.pwm = 40.0
-            wait_for(lambda: life.state() == 'unconfigured', 15.0, 'the bridge unconfigured')
-            time.sleep(0.3)
-            assert ctl.last_stamp() < 0, 'unconfigured, yet joint states (the port is open)'
-            life.change('configure', timeout_s=15.0, alive=managed_rig.bridge)
-            wait_for(lambda: ctl.last_stamp() >= 0, 15.0, 'joint states after configure')
-            wait_for(lambda: ctl.diag_value('mcu_state', str) == 'DISARMED', 5.0, 'DISARMED while inactive')
-            assert life.state() == 'inactive'
-            # a transition the state does not have is refused (rclpy alone would end the bridge's
-            # executor thread here); the node keeps serving
-            from lifecycle_msgs.srv import ChangeState
-            req = ChangeState.Request()
-            req.transition.id = 4  # deactivate
-            res = None
-            for _ in range(3):
-                res = life._call(life._client, req, 2.0)
-                if res is not None:
-                    break
-            assert res is not None and not res.success
-            assert life.state() == 'inactive'
-            life.change('activate', alive=managed_rig.bridge)
-            assert life.state() == 'active'
-            wait_for(lambda: ctl.diag_value('mcu_state', str) == 'ARMED', 5.0, 'ARMED once active')
-            t = ctl.last_stamp()
-            wait_for(lambda: any(s[2] == 40.0 for s in ctl.since(t)), 5.0, 'the commanded PWM applied')
-            life.change('deactivate', alive=managed_rig.bridge)
-            wait_for(lambda: ctl.diag_value('mcu_state', str) == 'DISARMED', 5.0, 'DISARMED on deactivate')
-            t = ctl.last_stamp()
-            wait_mcu_time(ctl, t, 0.05)
-            assert all(s[2] == 0.0 for s in ctl.since(t + 20_000_000)), 'PWM not 0 after deactivate'
-            life.change('cleanup', alive=managed_rig.bridge)
-            assert life.state() == 'unconfigured'
-        finally:
-            ctl.pwm = None
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
+        with _lifecycle_client('bridge_lifecycle_test') as life:
+            try:
+                ctl.pwm = 40.0
+                wait_for(lambda: life.state() == 'unconfigured', 15.0, 'the bridge unconfigured')
+                time.sleep(0.3)
+                assert ctl.last_stamp() < 0, 'unconfigured, yet joint states (the port is open)'
+                life.change('configure', timeout_s=15.0, alive=managed_rig.bridge)
+                wait_for(lambda: ctl.last_stamp() >= 0, 15.0, 'joint states after configure')
+                wait_for(lambda: ctl.diag_value('mcu_state', str) == 'DISARMED', 5.0, 'DISARMED while inactive')
+                assert life.state() == 'inactive'
+                # a transition the state does not have is refused (rclpy alone would end the bridge's
+                # executor thread here); the node keeps serving
+                from lifecycle_msgs.srv import ChangeState
+                req = ChangeState.Request()
+                req.transition.id = 4  # deactivate
+                res = None
+                for _ in range(3):
+                    res = life._call(life._client, req, 2.0)
+                    if res is not None:
+                        break
+                assert res is not None and not res.success
+                assert life.state() == 'inactive'
+                life.change('activate', alive=managed_rig.bridge)
+                assert life.state() == 'active'
+                wait_for(lambda: ctl.diag_value('mcu_state', str) == 'ARMED', 5.0, 'ARMED once active')
+                t = ctl.last_stamp()
+                wait_for(lambda: any(s[2] == 40.0 for s in ctl.since(t)), 5.0, 'the commanded PWM applied')
+                life.change('deactivate', alive=managed_rig.bridge)
+                wait_for(lambda: ctl.diag_value('mcu_state', str) == 'DISARMED', 5.0, 'DISARMED on deactivate')
+                t = ctl.last_stamp()
+                wait_mcu_time(ctl, t, 0.05)
+                assert all(s[2] == 0.0 for s in ctl.since(t + 20_000_000)), 'PWM not 0 after deactivate'
+                life.change('cleanup', alive=managed_rig.bridge)
+                assert life.state() == 'unconfigured'
+            finally:
+                ctl.pwm = None
 
     def test_a_graph_that_never_shows_the_service_does_not_stop_a_transition(self, managed_rig):
         # Fast DDS's graph cache can miss the server for good (ros2/rmw_fastrtps#792; once in CI:
         # 30 s with the bridge answering other clients): after READY_WAIT_S the requests go out anyway
         from rfpt_tools.lifecycle_client import LifecycleClient
 
-        ctx = rclpy.context.Context()
-        rclpy.init(context=ctx)
-        node = rclpy.create_node('bridge_lifecycle_blind_test', context=ctx)
-        try:
-            life = LifecycleClient(node, 'bridge')
+        with _lifecycle_client('bridge_lifecycle_blind_test') as life:
             life.READY_WAIT_S = 0.5
             wait_for(lambda: life.state() == 'unconfigured', 15.0, 'the bridge unconfigured')
             life._client.service_is_ready = life._get.service_is_ready = lambda: False
@@ -584,10 +589,7 @@ class TestLifecycle:
             life.change('cleanup', timeout_s=15.0, alive=managed_rig.bridge)
             assert life.state() == 'unconfigured'
             # and a target that is not there is still reported as such, after the deadline
-            ghost = LifecycleClient(node, 'no_such_bridge')
+            ghost = LifecycleClient(life._node, 'no_such_bridge')
             ghost.READY_WAIT_S = 0.2
             with pytest.raises(RuntimeError, match='no lifecycle service answered'):
                 ghost.change('configure', timeout_s=3.0)
-        finally:
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
