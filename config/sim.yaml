@@ -99,6 +99,8 @@
     command_timeout_s: 0.1
     # Lockstep (and the realtime start handshake): re-publish the joint state if its command has not arrived after this long (best-effort loss) [s]; float in [0.001, 10.0]
     lockstep_retry_s: 0.005
+    # Lockstep: publish /clock every this much simulated time (and at step 0); timers and log times on sim time advance in these steps. Every /clock message wakes the executor of each node on sim time: published every 1 ms step it halved the lockstep loop's speed (docs/BENCHMARKS.md) [s]; float in [0.001, 1.0]
+    lockstep_clock_period_s: 0.01
     # Give up if no controller answers within this long [s]; float in [0.1, 3600.0] (read-only)
     start_timeout_s: 30.0
     # Start stepping once joint_states has this many subscribers (controller, recorder, ...), so nothing of the run goes unrecorded; int in [0, 100] (read-only)

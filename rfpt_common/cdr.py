@@ -28,7 +28,7 @@ import struct
 import sys
 from collections.abc import Mapping
 from types import SimpleNamespace
-from typing import Any, Callable, Dict, List, Sequence, Tuple
+from typing import Any, Callable, Dict, List, NamedTuple, Sequence, Tuple
 
 import numpy as np
 
@@ -497,17 +497,58 @@ def decode_joint_state(data: bytes) -> SimpleNamespace:
     CdrError
         If the data is not little-endian CDR or ends early.
     """
+    layout = _joint_state_layouts.get(len(data))
+    if layout is not None and data[12:layout.names_end] == layout.names_bytes and data[:2] == b'\x00\x01':
+        (at_p, n_p, off_p), (at_v, n_v, off_v), (at_e, n_e, off_e) = layout.counts
+        if (_unpack_u32(data, at_p)[0] == n_p and _unpack_u32(data, at_v)[0] == n_v
+                and _unpack_u32(data, at_e)[0] == n_e):
+            sec, nanosec = _unpack_time(data, 4)
+            unpack_p, unpack_v, unpack_e = layout.unpackers
+            position = np.array(unpack_p(data, off_p), dtype=np.float64)
+            velocity = np.array(unpack_v(data, off_v), dtype=np.float64)
+            effort = np.array(unpack_e(data, off_e), dtype=np.float64)
+            return SimpleNamespace(
+                header=SimpleNamespace(stamp=_time_ns(sec, nanosec), frame_id=layout.frame_id),
+                name=list(layout.names), position=position, velocity=velocity, effort=effort,
+                stamp_ns=sec * NS_PER_S + nanosec)
     reader = _Reader(data)
     sec, nanosec = reader.time()
     frame_id = reader.string()
     names = [reader.string() for _ in range(reader.u32())]
-    position = reader.f64_array()
-    velocity = reader.f64_array()
-    effort = reader.f64_array()
+    names_end = reader.pos
+    counts = []
+    arrays = []
+    for _ in range(3):
+        reader.align(4)
+        at = reader.pos
+        arrays.append(reader.f64_array())
+        n = len(arrays[-1])
+        counts.append((at, n, reader.pos - 8 * n))
+    if 0 <= len(data) - reader.pos < 4:   # no trailing bytes but rmw's alignment padding
+        # a 1 kHz stream repeats its frame and names: the next message of this length with the same
+        # bytes up to the arrays (and the same counts) is read from the offsets alone
+        _joint_state_layouts.put(len(data), _JointStateLayout(
+            names_end, bytes(data[12:names_end]), frame_id, tuple(names), tuple(counts),
+            tuple(struct.Struct(f'<{n}d').unpack_from for _, n, _ in counts)))
+    position, velocity, effort = arrays
     return SimpleNamespace(
         header=SimpleNamespace(stamp=_time_ns(sec, nanosec), frame_id=frame_id),
         name=names, position=position, velocity=velocity, effort=effort,
         stamp_ns=sec * NS_PER_S + nanosec)
+
+
+class _JointStateLayout(NamedTuple):
+    """Where a JointState's arrays sit, for messages with the same frame, names and counts."""
+
+    names_end: int          # offset just past the last name
+    names_bytes: bytes      # data[12:names_end]: frame_id and names as encoded
+    frame_id: str
+    names: Tuple[str, ...]
+    counts: Tuple[Tuple[int, int, int], ...]  # per array: (offset of its count, count, offset of its data)
+    unpackers: Tuple[Callable, ...]            # per array: struct unpack_from of its float64s
+
+
+_joint_state_layouts = _PrefixCache(64)
 
 
 def decode_clock(data: bytes) -> SimpleNamespace:

@@ -161,6 +161,10 @@ SIM_NODE_PARAMS = ParamTable('Simulator node (rfpt_sim.sim_node)', [
       '(as the MCU watchdog)', min=0.0, max=10.0, exclusive_min=True),
     P('lockstep_retry_s', float, 0.005, 's', 'Lockstep (and the realtime start handshake): re-publish the '
       'joint state if its command has not arrived after this long (best-effort loss)', min=0.001, max=10.0),
+    P('lockstep_clock_period_s', float, 0.01, 's', 'Lockstep: publish /clock every this much simulated time '
+      '(and at step 0); timers and log times on sim time advance in these steps. Every /clock message '
+      'wakes the executor of each node on sim time: published every 1 ms step it halved the lockstep '
+      "loop's speed (docs/BENCHMARKS.md)", min=0.001, max=1.0),
     P('start_timeout_s', float, 30.0, 's', 'Give up if no controller answers within this long', min=0.1,
       max=3600.0, read_only=True),
     P('wait_for_subscribers', int, 1, '', 'Start stepping once joint_states has this many subscribers '

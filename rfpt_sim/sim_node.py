@@ -69,6 +69,8 @@ class SimNode(Node):
         self.n_steps = int(round(values['duration_s'] / values['dt_s'])) if values['duration_s'] > 0 else -1
         self.timeout_ns = int(values['command_timeout_s'] * 1e9)
         self.retry_s = values['lockstep_retry_s']
+        self.clock_period_ns = int(round(values['lockstep_clock_period_s'] * 1e9))
+        self._next_clock_ns = 0   # lockstep: the stamp from which /clock is published next
         self.start_timeout_s = values['start_timeout_s']
         self.wait_for_subscribers = values['wait_for_subscribers']
         self.summary_file = values['summary_file']
@@ -129,8 +131,11 @@ class SimNode(Node):
                                                       [plant.edge_velocity_rad_s()], [plant.applied_pwm]))
         self._last_pub = time.monotonic()
         self._pub_wall_ns = time.time_ns()
-        if self.clock_pub is not None:
+        if self.clock_pub is not None and stamp_ns >= self._next_clock_ns:
+            # lockstep: /clock every lockstep_clock_period_s of simulated time (each one wakes the
+            # executor of every node on sim time)
             self.clock_pub.publish(encode_clock(stamp_ns))
+            self._next_clock_ns = stamp_ns + self.clock_period_ns
 
     def _apply_pending(self) -> None:
         """Accepted parameter changes take effect at a step boundary."""
@@ -144,6 +149,9 @@ class SimNode(Node):
             self.timeout_ns = int(changes['command_timeout_s'] * 1e9)
         if 'lockstep_retry_s' in changes:
             self.retry_s = changes['lockstep_retry_s']
+        if 'lockstep_clock_period_s' in changes:
+            self.clock_period_ns = int(round(changes['lockstep_clock_period_s'] * 1e9))
+            self._next_clock_ns = min(self._next_clock_ns, self._stamp_ns + self.clock_period_ns)
         self.get_logger().info(f'applied parameter change at step {self.k}: {changes}')
 
     def _finish(self, reason: str = '') -> None:
