@@ -94,3 +94,17 @@ add_test(NAME fuzz_parser_short COMMAND fuzz_parser 10000)
 add_executable(fuzz_parser_san tests/fuzz_parser.cpp)
 target_link_libraries(fuzz_parser_san PRIVATE rfpt_fw_core_test)
 add_test(NAME fuzz_parser_sanitized COMMAND fuzz_parser_san 10000)
+
+# The controller core over the shared open-loop input vectors (tests/ctrl_vectors.cpp): the host's
+# records, the reference the QEMU lane compares the Cortex-M7 build with (scripts/test-firmware-qemu.sh).
+if(nlohmann_json_FOUND)
+  add_executable(ctrl_vectors tests/ctrl_vectors.cpp)
+  target_link_libraries(ctrl_vectors PRIVATE rfpt_ctrl_core nlohmann_json::nlohmann_json)
+  target_compile_options(ctrl_vectors PRIVATE ${RFPT_NATIVE_FP_FLAGS} -Wall -Wextra)
+  set(RFPT_NATIVE_VECTORS ${CMAKE_CURRENT_SOURCE_DIR}/../test/vectors/native_vectors)
+  add_test(NAME ctrl_vectors_write COMMAND ctrl_vectors ${RFPT_NATIVE_VECTORS}.json
+           ${RFPT_NATIVE_VECTORS}.f64 --write ${CMAKE_BINARY_DIR}/ctrl_vectors_host.f64)
+  add_test(NAME ctrl_vectors_compare COMMAND ctrl_vectors ${RFPT_NATIVE_VECTORS}.json
+           ${RFPT_NATIVE_VECTORS}.f64 --compare ${CMAKE_BINARY_DIR}/ctrl_vectors_host.f64)
+  set_tests_properties(ctrl_vectors_compare PROPERTIES DEPENDS ctrl_vectors_write)
+endif()

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The firmware tests on an emulated Cortex-M7: the firmware core (codec, state machine, watchdog), the
 # host's test files (firmware/tests: the shared frame vectors, COBS/CRC, the sessions of the state
-# machine) and the fuzz corpus, built for QEMU's mps2-an500 (firmware/qemu) and run under
+# machine), the fuzz corpus and the controller core over the shared open-loop input vectors
+# (tests/ctrl_vectors.cpp: agrees with the host core to 1e-9; each step's instruction count), built for QEMU's mps2-an500 (firmware/qemu) and run under
 # qemu-system-arm with semihosting (output, the vectors file and the exit status go through QEMU).
 # Compared with the host build: the same test cases and assertions pass, and the fuzz run's counters
 # are the same byte for byte. Ends on one line `test-firmware-qemu: N passed, N failed`; exit 0 only
@@ -24,7 +25,9 @@ timeout_s="${RFPT_QEMU_TIMEOUT_S:-600}"
 fuzz_frames=10000
 
 qemu_run() {  # ELF ARG...: run the image, its output on stdout, its exit status as ours
-  local elf="$1" args="arg=$(basename "${1%.elf}")"
+  # (QEMU_ICOUNT=S: -icount shift=S, 2^S ns of virtual time per instruction)
+  local elf="$1" args="arg=$(basename "${1%.elf}")" icount=()
+  [ -z "${QEMU_ICOUNT:-}" ] || icount=(-icount "shift=$QEMU_ICOUNT")
   shift
   local a
   for a in "$@"; do
@@ -32,7 +35,7 @@ qemu_run() {  # ELF ARG...: run the image, its output on stdout, its exit status
     args+=",arg=$a"
   done
   timeout --kill-after=5 "$timeout_s" qemu-system-arm -M mps2-an500 -nographic -monitor none \
-    -serial none -semihosting-config "enable=on,target=native,$args" -kernel "$elf"
+    -serial none "${icount[@]}" -semihosting-config "enable=on,target=native,$args" -kernel "$elf"
 }
 
 need_tools() {
@@ -108,6 +111,23 @@ if diff <(grep -v '^  time:' "$log/fz_host") <(grep -v '^  time:' "$log/fz_m7") 
   ok 1 "fuzz_parser's counters are the host build's, byte for byte"
 else
   bad 1 "fuzz_parser's counters differ from the host build's:"; cat "$log/fz_diff" >&2
+fi
+
+# 3. the controller core over the shared open-loop input vectors (test/vectors/native_vectors.*):
+# the Cortex-M7 build agrees with the host core's records to 1e-9 relative, and its steps are timed
+# (instructions, -icount; firmware/tests/ctrl_vectors.cpp)
+nv="$here/test/vectors/native_vectors"
+if "$host/ctrl_vectors" "$nv.json" "$nv.f64" --write "$log/ctrl_host.f64" >"$log/cv_host" 2>&1; then
+  rc=0; QEMU_ICOUNT=6 qemu_run "$out/ctrl_vectors.elf" "$nv.json" "$nv.f64" --compare "$log/ctrl_host.f64" \
+    --icount-shift 6 >"$log/cv_m7" 2>&1 || rc=$?
+  sed -n 's/^ctrl_vectors: //p; s/^  /  /p' "$log/cv_m7" | grep -v '^OK$' | sed "s/^/[$prog] /"
+  if [ "$rc" -eq 0 ] && tail -1 "$log/cv_m7" | grep -qx 'ctrl_vectors: OK'; then
+    ok 1 "ctrl_vectors on mps2-an500: the controller core agrees with the host core's records to 1e-9"
+  else
+    bad 1 "ctrl_vectors on mps2-an500 (exit $rc):"; tail -30 "$log/cv_m7" >&2
+  fi
+else
+  bad 1 "ctrl_vectors on the host:"; cat "$log/cv_host" >&2
 fi
 t2=$(date +%s%N)
 secs() { printf '%d.%d' $(($1 / 1000000000)) $(($1 / 100000000 % 10)); }

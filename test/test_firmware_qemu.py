@@ -64,3 +64,18 @@ def test_a_failing_run_reaches_the_host_as_its_exit_status(images):
     proc = on_m7(images / 'fuzz_parser.elf', '0')
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert 'FAILED: degenerate run' in proc.stdout
+
+
+def test_the_controller_core_on_the_m7_agrees_with_the_host_core(images, tmp_path):
+    vec = ROOT / 'test' / 'vectors' / 'native_vectors'
+    ref = tmp_path / 'host.f64'
+    host = subprocess.run([str(HOST_OUT / 'ctrl_vectors'), f'{vec}.json', f'{vec}.f64', '--write', str(ref)],
+                          capture_output=True, text=True, timeout=120)
+    assert host.returncode == 0, host.stdout + host.stderr
+    m7 = on_m7(images / 'ctrl_vectors.elf', f'{vec}.json', f'{vec}.f64', '--compare', str(ref))
+    assert m7.returncode == 0, m7.stdout + m7.stderr
+    m = re.search(r'(\d+) values compared, (\d+) not bit-identical, worst relative difference (\S+)', m7.stdout)
+    # measured: 5584200 values, 270511 not bit-identical (newlib's libm rounds some results 1 ulp away
+    # from glibc's: the trajectory's q^N at step 1570, for one), worst 2.59e-10
+    assert m and int(m.group(1)) > 5_000_000 and float(m.group(3)) <= 1e-9, m7.stdout
+    assert m7.stdout.rstrip().endswith('ctrl_vectors: OK')

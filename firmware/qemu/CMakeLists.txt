@@ -57,3 +57,16 @@ qemu_executable(fw_tests ${RFPT_TEST_SOURCES})
 target_compile_definitions(fw_tests PRIVATE RFPT_VECTORS_PATH="${RFPT_VECTORS}"
     DOCTEST_CONFIG_NO_MULTITHREADING DOCTEST_CONFIG_NO_POSIX_SIGNALS)
 qemu_executable(fuzz_parser ${FW_DIR}/tests/fuzz_parser.cpp)
+
+# The controller core as the firmware image gets it (-O2, no exceptions, no RTTI, no fused
+# multiply-add: -ffp-contract=off as in the host library, so both round each expression alike) and
+# the shared open-loop input vectors stepped by it (tests/ctrl_vectors.cpp), compared with the host
+# core's records by scripts/test-firmware-qemu.sh; the same run times each step (-icount, SysTick).
+file(GLOB RFPT_CTRL_SOURCES CONFIGURE_DEPENDS ${FW_DIR}/rfpt_ctrl_core/src/rfpt_ctrl/*.cpp)
+add_library(rfpt_ctrl_core STATIC ${RFPT_CTRL_SOURCES})
+target_include_directories(rfpt_ctrl_core PUBLIC ${FW_DIR}/rfpt_ctrl_core/src)
+target_compile_options(rfpt_ctrl_core PRIVATE ${COMMON} ${RFPT_WARNINGS} -fno-exceptions -fno-rtti
+    -ffp-contract=off -fno-fast-math)
+qemu_executable(ctrl_vectors ${FW_DIR}/tests/ctrl_vectors.cpp)
+target_link_libraries(ctrl_vectors PRIVATE rfpt_ctrl_core)
+target_compile_options(ctrl_vectors PRIVATE -ffp-contract=off)
