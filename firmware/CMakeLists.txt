@@ -28,18 +28,22 @@ set(CORE_SOURCES
     ${CORE_DIR}/rfpt_fw/cobs.cpp
     ${CORE_DIR}/rfpt_fw/crc32.cpp
     ${CORE_DIR}/rfpt_fw/frame.cpp
-    ${CORE_DIR}/rfpt_fw/firmware.cpp)
+    ${CORE_DIR}/rfpt_fw/firmware.cpp
+    ${CORE_DIR}/rfpt_fw/board_controller.cpp)
 
 # --- the core, as the MCU gets it: no exceptions, no RTTI -----------------------------------
 add_library(rfpt_fw_core STATIC ${CORE_SOURCES})
 target_include_directories(rfpt_fw_core PUBLIC ${CORE_DIR})
-target_compile_options(rfpt_fw_core PRIVATE ${RFPT_WARNINGS} -fno-exceptions -fno-rtti)
+target_compile_options(rfpt_fw_core PRIVATE ${RFPT_WARNINGS} -fno-exceptions -fno-rtti -ffp-contract=off)
+target_link_libraries(rfpt_fw_core PUBLIC rfpt_ctrl_core)  # the controller on the board
 
 # --- C ABI shared library for ctypes (rfpt_bridge/fw_core.py) ---------------------------------
 add_library(rfpt_fw SHARED host/rfpt_fw_capi.cpp)
 target_include_directories(rfpt_fw PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/host)
 target_link_libraries(rfpt_fw PRIVATE rfpt_fw_core)
 target_compile_options(rfpt_fw PRIVATE ${RFPT_WARNINGS})
+# the controller core's symbols stay inside (librfpt_native.so exports them for the host)
+target_link_options(rfpt_fw PRIVATE -Wl,--exclude-libs,ALL)
 
 # --- the native controller and plant cores and librfpt_native.so (native.cmake) ----------------
 include(${CMAKE_CURRENT_SOURCE_DIR}/native.cmake)
@@ -60,7 +64,8 @@ endif()
 
 add_library(rfpt_fw_core_test STATIC ${CORE_SOURCES})
 target_include_directories(rfpt_fw_core_test PUBLIC ${CORE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/host)
-target_compile_options(rfpt_fw_core_test PUBLIC ${SAN_FLAGS} PRIVATE ${RFPT_WARNINGS})
+target_compile_options(rfpt_fw_core_test PUBLIC ${SAN_FLAGS} PRIVATE ${RFPT_WARNINGS} -ffp-contract=off)
+target_link_libraries(rfpt_fw_core_test PUBLIC rfpt_ctrl_core)
 target_link_options(rfpt_fw_core_test PUBLIC ${SAN_FLAGS})
 
 # --- tests: doctest (Debian doctest-dev) and nlohmann-json (nlohmann-json3-dev), header-only; the same

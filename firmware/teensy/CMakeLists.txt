@@ -36,11 +36,20 @@ target_include_directories(teensy4_core SYSTEM PUBLIC ${TEENSY_CORE_DIR})
 target_compile_options(teensy4_core PUBLIC ${TEENSY_COMMON}
     $<$<COMPILE_LANGUAGE:CXX>:${TEENSY_CXX}> $<$<COMPILE_LANGUAGE:ASM>:-x assembler-with-cpp>)
 
+# --- the controller core (firmware/rfpt_ctrl_core/src): the controller on the board; no fused
+# multiply-add (-ffp-contract=off), as the host library rounds, so both give the same digits ------
+file(GLOB RFPT_CTRL_SOURCES CONFIGURE_DEPENDS ${FW_DIR}/rfpt_ctrl_core/src/rfpt_ctrl/*.cpp)
+add_library(rfpt_ctrl_core STATIC ${RFPT_CTRL_SOURCES})
+target_include_directories(rfpt_ctrl_core PUBLIC ${FW_DIR}/rfpt_ctrl_core/src)
+target_compile_options(rfpt_ctrl_core PRIVATE ${TEENSY_COMMON} ${TEENSY_CXX} ${RFPT_WARNINGS}
+    -ffp-contract=off -fno-fast-math)
+
 # --- the firmware core (an Arduino library: firmware/rfpt_fw_core/src) -------------------------
 file(GLOB RFPT_CORE_SOURCES CONFIGURE_DEPENDS ${FW_DIR}/rfpt_fw_core/src/rfpt_fw/*.cpp)
 add_library(rfpt_fw_core STATIC ${RFPT_CORE_SOURCES})
 target_include_directories(rfpt_fw_core PUBLIC ${FW_DIR}/rfpt_fw_core/src)
-target_compile_options(rfpt_fw_core PRIVATE ${TEENSY_COMMON} ${TEENSY_CXX} ${RFPT_WARNINGS})
+target_compile_options(rfpt_fw_core PRIVATE ${TEENSY_COMMON} ${TEENSY_CXX} ${RFPT_WARNINGS} -ffp-contract=off)
+target_link_libraries(rfpt_fw_core PUBLIC rfpt_ctrl_core)
 
 # --- the sketch: the .ino is C++ (it includes Arduino.h itself and declares before use, so the
 # Arduino builder's prototype generation adds nothing) --------------------------------------------
@@ -54,7 +63,7 @@ target_compile_options(rfpt_teensy.elf PRIVATE ${TEENSY_COMMON} ${TEENSY_CXX} ${
 # (its -larm_cortexM7lfsp_math is CMSIS-DSP, which the sketch does not use)
 target_link_options(rfpt_teensy.elf PRIVATE -O2 -Wl,--gc-sections,--relax
     -T${TEENSY_CORE_DIR}/imxrt1062.ld -Wl,-Map=${CMAKE_BINARY_DIR}/rfpt_teensy.map)
-target_link_libraries(rfpt_teensy.elf PRIVATE rfpt_fw_core teensy4_core m stdc++)
+target_link_libraries(rfpt_teensy.elf PRIVATE rfpt_fw_core rfpt_ctrl_core teensy4_core m stdc++)
 set_property(TARGET rfpt_teensy.elf APPEND PROPERTY LINK_DEPENDS ${TEENSY_CORE_DIR}/imxrt1062.ld)
 
 # the core Makefile's objcopy: Intel HEX without the EEPROM emulation section

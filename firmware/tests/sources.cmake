@@ -7,4 +7,5 @@ set(RFPT_TEST_SOURCES
     ${CMAKE_CURRENT_LIST_DIR}/test_firmware.cpp
     ${CMAKE_CURRENT_LIST_DIR}/test_edge_velocity.cpp
     ${CMAKE_CURRENT_LIST_DIR}/test_clock_wrap.cpp
-    ${CMAKE_CURRENT_LIST_DIR}/test_trips.cpp)
+    ${CMAKE_CURRENT_LIST_DIR}/test_trips.cpp
+    ${CMAKE_CURRENT_LIST_DIR}/test_board_controller.cpp)

@@ -2,6 +2,7 @@
 // The core is plain C++17 without Arduino headers; see docs/PROTOCOL.md.
 #pragma once
 
+#include "rfpt_fw/board_controller.hpp"
 #include "rfpt_fw/cobs.hpp"
 #include "rfpt_fw/crc32.hpp"
 #include "rfpt_fw/edge_velocity.hpp"

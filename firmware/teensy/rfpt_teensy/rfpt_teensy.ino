@@ -19,6 +19,11 @@ namespace {
 
 rfpt_teensy::TeensyHal g_hal;
 rfpt_fw::Firmware g_fw(g_hal);  // default Config: PROTOCOL §7 values
+// The controller on the board (rfpt_fw/board_controller.hpp): static storage, configured at boot with
+// the parameter spec's defaults and the FIT0185's 8384 counts/rev; driven by the tick only in
+// on-board mode (Firmware::start_onboard).
+rfpt_fw::BoardController g_ctrl;
+constexpr double kCountsPerRev = 8384.0;
 IntervalTimer g_tick_timer;
 
 void tick_isr() { g_fw.tick(); }  // PROTOCOL §6, 1 kHz
@@ -45,6 +50,10 @@ void setup() {
   // motor off during reset, before this line runs (firmware/README.md, wiring).
   g_hal.begin_outputs_low();
   g_fw.begin();
+  rfpt_param_error err;
+  if (g_ctrl.configure(RFPT_CTRL_PARAMS_DEFAULT, kCountsPerRev, 0.0, &err) == 0) {
+    g_fw.attach_controller(&g_ctrl);
+  }
   pinMode(rfpt_teensy::pins::kLed, OUTPUT);
   Serial.begin(115200);  // USB CDC: the rate is ignored; do not wait for the host
   g_hal.begin_encoder();

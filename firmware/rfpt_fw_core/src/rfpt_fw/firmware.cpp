@@ -71,8 +71,32 @@ void Firmware::enter_fault(std::uint16_t bit) {
   disarm_now();
 }
 
+void Firmware::attach_controller(BoardController* c) {
+  ctrl_ = c;
+  onboard_ = onboard_ && c != nullptr && c->configured();
+}
+
+bool Firmware::start_onboard() {
+  onboard_ = ctrl_ != nullptr && ctrl_->configured();
+  if (onboard_ && state_ == McuState::kArmed) {
+    ctrl_->start();
+  }
+  return onboard_;
+}
+
+void Firmware::step_controller(std::uint32_t now, std::int32_t enc, const TlmPayload& t, bool edge_timing) {
+  // on-board mode: the controller's command for the next interval, from the sample of this tick and
+  // the mean PWM of the interval that ended (the TLM's report value)
+  const std::int16_t pwm =
+      ctrl_->step(now, enc, t.pwm_applied, edge_timing, t.edge_velocity_mcps, cfg_.pwm_max);
+  if (pwm != pwm_out_) {
+    set_output(pwm);
+  }
+}
+
 void Firmware::link_lost() {
   // PROTOCOL §7 HOST_LINK_LOST: ARMED -> DISARMED, session dropped, FAULT stays.
+  onboard_ = false;
   faults_ = static_cast<std::uint16_t>(faults_ | fault::kHostLinkLost);
   if (state_ == McuState::kArmed) {
     state_ = McuState::kDisarmed;
@@ -174,11 +198,15 @@ void Firmware::handle_frame(const FrameView& f) {
   }
   rx_last_seq_ = f.seq;
   ++stats_.rx_ok;
+  if (onboard_ && f.type != FrameType::kHello) {
+    last_cmd_us_ = now;  // on-board mode: any accepted frame of the session feeds the watchdog
+  }
 
   switch (f.type) {
     case FrameType::kHello: {
       // PROTOCOL §5 HELLO rule: (re)start the session, ARMED -> DISARMED, FAULT stays.
       session_ = f.session;
+      onboard_ = false;
       if (state_ == McuState::kArmed) {
         state_ = McuState::kDisarmed;
       }
@@ -203,6 +231,9 @@ void Firmware::handle_frame(const FrameView& f) {
         last_cmd_us_ = now;  // the watchdog starts at ARM
         storm_count_ = 0;
         trips_.reset();      // PROTOCOL §7.1: the output is 0 here
+        if (onboard_) {
+          ctrl_->start();    // on-board mode: step 0 at the next tick
+        }
       }
       break;
     case FrameType::kDisarm:
@@ -213,7 +244,7 @@ void Firmware::handle_frame(const FrameView& f) {
       break;
     case FrameType::kCmd: {
       last_cmd_seq_ = f.seq;
-      if (state_ != McuState::kArmed) {
+      if (state_ != McuState::kArmed || onboard_) {
         ++stats_.cmds_ignored;
         break;
       }
@@ -382,6 +413,9 @@ void Firmware::tick() {
   interval_flags_ = cmd_in_effect ? static_cast<std::uint8_t>(
                                         tlm_flag::kCmdValid | (cmd_clamped_ ? tlm_flag::kPwmClamped : 0u))
                                   : 0u;
+  if (onboard_ && state_ == McuState::kArmed) {
+    step_controller(now, enc, t, edge_timing);
+  }
 
   // step 6: send.
   if (!connected) {

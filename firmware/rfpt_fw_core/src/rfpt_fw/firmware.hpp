@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "rfpt_fw/board_controller.hpp"
 #include "rfpt_fw/edge_velocity.hpp"
 #include "rfpt_fw/frame.hpp"
 #include "rfpt_fw/hal.hpp"
@@ -79,10 +80,23 @@ class Firmware {
   /// The limits in force (PROTOCOL §7.1).
   const Limits& limits() const { return limits_; }
 
+  /// The controller on the board (board_controller.hpp; storage owned by the caller, nullptr: none).
+  void attach_controller(BoardController* c);
+  /// On-board mode: while ARMED the tick steps the attached, configured controller on its own sample
+  /// and drives its command (after the report value of the interval that ended, so the next TLM
+  /// echoes it); CMDs are ignored and any accepted frame of the session feeds the watchdog. ARM starts
+  /// the controller at step 0; a HELLO or a link loss ends the mode. The serial protocol (version 4)
+  /// has no frame that selects it: this is its entry. False (mode off) without a configured controller.
+  bool start_onboard();
+  void stop_onboard() { onboard_ = false; }
+  bool onboard() const { return onboard_; }
+  const BoardController* controller() const { return ctrl_; }
+
  private:
   void handle_encoded(const std::uint8_t* enc, std::size_t n);
   void handle_frame(const FrameView& f);
   void handle_limits(const FrameView& f);
+  void step_controller(std::uint32_t now, std::int32_t enc, const TlmPayload& t, bool edge_timing);
   void check_trips(std::uint32_t now, std::int32_t enc, std::uint32_t interval_us);
   void send_pending();
   void count_bad_frame(ParseStatus s);
@@ -140,6 +154,9 @@ class Firmware {
   bool pong_pending_ = false;
   std::uint8_t pong_data_[kMaxPayloadSize] = {};
   std::size_t pong_len_ = 0;
+
+  BoardController* ctrl_ = nullptr;
+  bool onboard_ = false;
 };
 
 }  // namespace rfpt_fw
