@@ -104,7 +104,8 @@ add_test(NAME fuzz_parser_sanitized COMMAND fuzz_parser_san 10000)
 # records, the reference the QEMU lane compares the Cortex-M7 build with (scripts/test-firmware-qemu.sh).
 if(nlohmann_json_FOUND)
   add_executable(ctrl_vectors tests/ctrl_vectors.cpp)
-  target_link_libraries(ctrl_vectors PRIVATE rfpt_ctrl_core nlohmann_json::nlohmann_json)
+  target_link_libraries(ctrl_vectors PRIVATE rfpt_fw_core rfpt_ctrl_core nlohmann_json::nlohmann_json)
+  target_include_directories(ctrl_vectors PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/host)
   target_compile_options(ctrl_vectors PRIVATE ${RFPT_NATIVE_FP_FLAGS} -Wall -Wextra)
   set(RFPT_NATIVE_VECTORS ${CMAKE_CURRENT_SOURCE_DIR}/../test/vectors/native_vectors)
   add_test(NAME ctrl_vectors_write COMMAND ctrl_vectors ${RFPT_NATIVE_VECTORS}.json

@@ -79,3 +79,16 @@ def test_the_controller_core_on_the_m7_agrees_with_the_host_core(images, tmp_pat
     # from glibc's: the trajectory's q^N at step 1570, for one), worst 2.59e-10
     assert m and int(m.group(1)) > 5_000_000 and float(m.group(3)) <= 1e-9, m7.stdout
     assert m7.stdout.rstrip().endswith('ctrl_vectors: OK')
+
+
+@pytest.mark.parametrize('archive', ['librfpt_ctrl_core.a', 'librfpt_fw_core.a'])
+def test_the_cores_in_the_image_need_no_heap_and_no_exceptions(images, archive):
+    # the controller and firmware cores as the images link them: no malloc, operator new or throw
+    proc = subprocess.run(['arm-none-eabi-nm', '-u', str(images / archive)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    undefined = {ln.split()[-1] for ln in proc.stdout.splitlines() if ln.strip().startswith('U ')}
+    assert 'rfpt_ctrl_step' in undefined or archive == 'librfpt_ctrl_core.a'
+    heap = {s for s in undefined if s in ('malloc', 'calloc', 'realloc', 'free', '_Znwj', '_Znaj', '_Znwm',
+                                           '__cxa_allocate_exception', '__cxa_throw', '_sbrk')}
+    assert not heap, heap

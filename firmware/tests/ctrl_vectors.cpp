@@ -27,7 +27,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "host_hal.hpp"
 #include "rfpt_ctrl/rfpt_ctrl.h"
+#include "rfpt_fw/board_controller.hpp"
+#include "rfpt_fw/firmware.hpp"
 
 namespace {
 
@@ -265,6 +268,61 @@ void print_timing(const Timing& tm, int shift) {
   std::printf("  every case: worst %.0f (%s)\n", tm.worst_any * per_tick, tm.worst_any_case.c_str());
 }
 
+/// Firmware::tick in on-board mode, the board's whole tick (sample, watchdog, trips, the controller
+/// step, TLM packed, COBS, CRC, written): s = 3 from step 200, a motor model closing the loop
+/// (dw/dt = 0.2 PWM - 5 w, counts of 8384 per turn), a PING every 50 ms feeding the watchdog.
+void time_onboard_ticks(int shift, int ticks) {
+  static rfpt_fw::HostHal hal(1u << 20);
+  static rfpt_fw::Firmware fw(hal);
+  static rfpt_fw::BoardController bc;
+  rfpt_ctrl_params p = RFPT_CTRL_PARAMS_DEFAULT;
+  p.deformation_start_step = 100;
+  p.multistep_start_step = 200;
+  rfpt_param_error err;
+  if (bc.configure(p, 8384.0, p.trajectory_amplitude_rad, &err) != 0) return;
+  fw.begin();
+  fw.attach_controller(&bc);
+  hal.connected = true;
+  hal.edge_timing = false;
+  std::uint16_t seq = 0;
+  auto send = [&](rfpt_fw::FrameType t, const std::uint8_t* pl, std::size_t n) {
+    std::uint8_t w[rfpt_fw::kMaxWireSize];
+    const std::size_t len = rfpt_fw::build_wire(t, 0x5555, seq++, pl, n, w, sizeof w);
+    fw.on_rx(w, len);
+  };
+  std::uint8_t hello[rfpt_fw::kHelloPayloadSize];
+  rfpt_fw::pack_hello({1}, hello);
+  send(rfpt_fw::FrameType::kHello, hello, sizeof hello);
+  fw.start_onboard();
+  send(rfpt_fw::FrameType::kArm, nullptr, 0);
+  double q = p.trajectory_amplitude_rad, w = 0.0, sum = 0.0;
+  std::uint32_t worst = 0;
+  long long timed = 0;
+  for (int k = 0; k < ticks && fw.state() == rfpt_fw::McuState::kArmed; ++k) {
+    if (k % 50 == 0) send(rfpt_fw::FrameType::kPing, nullptr, 0);
+    hal.now_us += 1000u;
+    hal.encoder = static_cast<std::int32_t>(std::floor((q - p.trajectory_amplitude_rad) * 8384.0 / 6.283185307179586));
+    const std::uint32_t t0 = ticks_now();
+    fw.tick();
+    const std::uint32_t dt = ticks_since(t0);
+    hal.tx.clear();
+    const rfpt_ctrl_view* v = bc.view();
+    if (v->iterations == 3.0 && v->rls_updates > 0.0) {
+      worst = dt > worst ? dt : worst;
+      sum += dt;
+      ++timed;
+    }
+    // the motor over the next interval (1 ms Euler)
+    w += 1e-3 * (0.2 * hal.pwm_out - 5.0 * w);
+    q += 1e-3 * w;
+  }
+  const double per_tick = 40.0 / static_cast<double>(1 << shift);
+  std::printf("  Firmware::tick in on-board mode (s = 3, 3 iterations, RLS updating, a motor model closing the loop):"
+              " %lld ticks, mean %.0f, worst %.0f; final |e| %.2g rad, state %d\n",
+              timed, timed > 0 ? sum / static_cast<double>(timed) * per_tick : 0.0, worst * per_tick,
+              std::fabs(bc.view()->e_rad), static_cast<int>(fw.state()));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -300,7 +358,10 @@ int main(int argc, char** argv) {
   }
   std::fclose(f);
   std::fclose(data);
-  if (shift >= 0) print_timing(tm, shift);
+  if (shift >= 0) {
+    print_timing(tm, shift);
+    time_onboard_ticks(shift, 20000);
+  }
   if (!write) {
     std::printf("ctrl_vectors: %lld values compared, %lld not bit-identical, worst relative difference %.3g (%s)\n",
                 sink.values, sink.bit_differing, sink.worst, sink.worst_at.empty() ? "-" : sink.worst_at.c_str());
