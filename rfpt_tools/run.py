@@ -378,6 +378,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--separate-controller', action='store_true',
                     help='--plant serial|emulator: the controller in its own process, commands over DDS (default: '
                          'in the bridge\'s process, rfpt-bridge-controller, the CMD written from the serial reader)')
+    ap.add_argument('--host-latency-ms', type=float, default=0.0, metavar='MS',
+                    help='--plant emulator: every byte from the host reaches the emulated board MS later (the '
+                         'emulator\'s --delay-ms, direction to_mcu): a host that answers late (default 0)')
     ap.add_argument('--cpu-dma-latency-us', type=int, metavar='US',
                     help='realtime: the Linux PM QoS request (/dev/cpu_dma_latency) the node timing the loop holds '
                          'while it runs; no CPU enters an idle state slower to leave than this (default 0 in '
@@ -419,7 +422,8 @@ def _options(ns) -> RunOptions:
     return RunOptions(mode=ns.mode, domain_id=ns.domain_id, progress=not ns.no_progress, log_dir=ns.log_dir,
                       record=ns.record, plant=ns.plant, port=ns.port, trace=ns.trace, overwrite=ns.overwrite,
                       namespace=ns.namespace, separate_controller=ns.separate_controller,
-                      cpu_dma_latency_us=ns.cpu_dma_latency_us, foxglove=ns.foxglove)
+                      cpu_dma_latency_us=ns.cpu_dma_latency_us, foxglove=ns.foxglove,
+                      host_latency_ms=ns.host_latency_ms)
 
 
 def main(args=None) -> int:

@@ -9,6 +9,7 @@ them together.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import signal
@@ -40,7 +41,9 @@ class RunOptions:
     only with ``overwrite``). ``foxglove``: ``[HOST:]PORT`` of an ``rfpt-foxglove`` server started beside
 the run (docs/FOXGLOVE.md). ``trace``: per-step time stamps and the latency legs (realtime).
     ``cpu_dma_latency_us``: the PM QoS request of the node timing the loop; None: 0 in realtime, -1
-    (nothing) in lockstep. ``namespace``: the bench's ROS namespace. ``timeout_s``: None scales with
+    (nothing) in lockstep. ``host_latency_ms``: (emulator) every byte from the host reaches the
+    emulated board this much later (``rfpt-emulator --delay-ms MS --fault-direction to_mcu``): the
+    commands of a host that answers late. ``namespace``: the bench's ROS namespace. ``timeout_s``: None scales with
     the run's length.
     """
 
@@ -58,6 +61,7 @@ the run (docs/FOXGLOVE.md). ``trace``: per-step time stamps and the latency legs
     separate_controller: bool = False
     cpu_dma_latency_us: int | None = None
     foxglove: str | None = None
+    host_latency_ms: float = 0.0
 
     def checked(self, seconds: float) -> 'RunOptions':
         """A copy with the defaults resolved for a run of ``seconds``.
@@ -73,6 +77,10 @@ the run (docs/FOXGLOVE.md). ``trace``: per-step time stamps and the latency legs
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
         if self.plant != 'sim' and self.mode != 'realtime':
             raise ValueError(f'--plant {self.plant} runs on the MCU clock: use --mode realtime')
+        if not (math.isfinite(self.host_latency_ms) and 0.0 <= self.host_latency_ms <= 1000.0):
+            raise ValueError(f'--host-latency-ms must be in [0, 1000] ms, got {self.host_latency_ms}')
+        if self.host_latency_ms and self.plant != 'emulator':
+            raise ValueError('--host-latency-ms delays the bytes to the emulated board: only with --plant emulator')
         if self.plant == 'serial' and not self.port:
             raise ValueError('--plant serial needs --port PATH (e.g. /dev/serial/by-id/usb-Teensyduino_...)')
         if self.record:
@@ -428,6 +436,8 @@ class BridgeSide:
             port = os.path.join(b.tmp, 'rfpt-tty')
             overrides = {k: v for k, v in cfg.plant.items() if v != PLANT_PARAMS[k].default}
             extra = ['--summary-file', b.files['board_summary'], '--engine', cfg.engine]
+            if opts.host_latency_ms:
+                extra += ['--delay-ms', repr(float(opts.host_latency_ms)), '--fault-direction', 'to_mcu']
             if trace_dir:
                 extra += ['--trace-file', os.path.join(trace_dir, 'board-trace.npz')]
             try:

@@ -33,3 +33,16 @@ def test_rfpt_run_relays_the_emulators_own_message(tmp_path):
     lines = [line for line in proc.stderr.splitlines() if line.startswith('rfpt-run: error:')]
     assert len(lines) == 1, proc.stderr
     assert 'emulator exited with code 2' in lines[0] and 'librfpt_fw.so' in lines[0] and 'not found' in lines[0]
+
+
+@pytest.mark.parametrize('opts, why', [
+    (dict(plant='sim', host_latency_ms=1.0), 'only with --plant emulator'),
+    (dict(plant='emulator', mode='realtime', host_latency_ms=-1.0), 'must be in [0, 1000]'),
+    (dict(plant='emulator', mode='realtime', host_latency_ms=float('nan')), 'must be in [0, 1000]'),
+])
+def test_a_host_latency_is_refused_where_it_means_nothing(opts, why):
+    from rfpt_tools.run_bench import RunOptions
+
+    with pytest.raises(ValueError, match=why.replace('[', r'\[').replace(']', r'\]')):
+        RunOptions(**opts).checked(10.0)
+    assert RunOptions(plant='emulator', mode='realtime', host_latency_ms=1.0).checked(10.0).host_latency_ms == 1.0
