@@ -14,7 +14,7 @@ the EEPROM emulation and the recovery image), and starts with
   data ``{0x60000000, image length, 0}``.
 
     python -m rfpt_tools.fw_image check FILE.hex
-    python -m rfpt_tools.fw_image report FILE.elf FILE.hex [--stack-usage DIR]
+    python -m rfpt_tools.fw_image report FILE.elf FILE.hex [--stack-usage DIR] [--map FILE.map --parts A.a,...]
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 __all__ = ['FLASH_START', 'FLASH_SIZE', 'IVT_ADDR', 'IhexError', 'read_ihex', 'TeensyImage',
            'check_teensy40', 'elf_sections', 'elf_symbols', 'memory_use', 'worst_stack_frames',
-           'main']
+           'archive_use', 'main']
 
 PROG = 'build-firmware'
 FLASH_START = 0x6000_0000
@@ -285,6 +285,45 @@ def worst_stack_frames(su_dir: pathlib.Path, only_under: str = '', n: int = 3) -
 
 
 # ---------------------------------------------------------------------------------------------- CLI
+def _input_sections(lines: Sequence[str]):
+    """``(section name, address, size, file)`` of the linker map's kept input sections.
+
+    GNU ld writes each under "Linker script and memory map" as ``name addr size file`` on one
+    line, or the name alone and ``addr size file`` on the next when the name is long; the
+    discarded input sections are listed before that heading and are not read.
+    """
+    name = None
+    for line in lines:
+        parts = line.split()
+        if line.startswith(' .') and len(parts) == 1:
+            name = parts[0]
+            continue
+        if line.startswith(' .') and len(parts) >= 4 and parts[1].startswith('0x') and parts[2].startswith('0x'):
+            yield parts[0], int(parts[1], 16), int(parts[2], 16), ' '.join(parts[3:])
+        elif name is not None and len(parts) >= 3 and parts[0].startswith('0x') and parts[1].startswith('0x'):
+            yield name, int(parts[0], 16), int(parts[1], 16), ' '.join(parts[2:])
+        name = None
+
+
+def archive_use(map_text: str, archives: Sequence[str]) -> Dict[str, Dict[str, int]]:
+    """Bytes each archive's members take in the image, from the GNU ld map: ``code`` (.text*, in
+    ITCM or flash), ``data`` (.rodata*, .data*: initialised, copied to DTCM at start-up) and
+    ``bss`` (.bss*), counting only sections placed at a non-zero size."""
+    out = {a: {'code': 0, 'data': 0, 'bss': 0} for a in archives}
+    text = map_text.split('Linker script and memory map', 1)
+    if len(text) < 2:
+        raise ValueError('not a GNU ld map file (no "Linker script and memory map")')
+    for name, _addr, size, src in _input_sections(text[1].splitlines()):
+        archive = src.split('(', 1)[0].rsplit('/', 1)[-1]
+        if archive not in out or size == 0:
+            continue
+        kind = ('code' if name.startswith('.text') else 'bss' if name.startswith('.bss')
+                else 'data' if name.startswith(('.rodata', '.data')) else None)
+        if kind:
+            out[archive][kind] += size
+    return out
+
+
 def _load_hex(path: str) -> Dict[int, int]:
     try:
         # latin-1 reads any byte: a binary or UTF-8 file fails as "not Intel HEX", naming its line
@@ -310,6 +349,10 @@ def _report(args: argparse.Namespace, img: TeensyImage) -> None:
     print(f"  RAM1 (ITCM+DTCM): code {m['itcm_code']} (+{m['itcm_padding']} padding to 32 KiB banks), "
           f"variables {m['dtcm_data']} data + {m['dtcm_bss']} bss, free for the stack {m['ram1_free_for_stack']}")
     print(f"  RAM2 (OCRAM): variables {m['ocram_used']}, free for malloc/new {m['ocram_free']}")
+    if args.map and args.parts:
+        use = archive_use(pathlib.Path(args.map).read_text(encoding='utf-8', errors='replace'), args.parts.split(','))
+        for archive, u in use.items():
+            print(f"  of which {archive}: code {u['code']}, data {u['data']}, bss {u['bss']}")
     if args.stack_usage:
         for size, where in worst_stack_frames(pathlib.Path(args.stack_usage), args.stack_filter):
             print(f'  stack frame {size:5d} B  {where}')
@@ -330,6 +373,8 @@ def main(args: Optional[Sequence[str]] = None) -> int:
     report.add_argument('hex')
     report.add_argument('--stack-usage', default='', help='folder of -fstack-usage *.su files')
     report.add_argument('--stack-filter', default='', help='only frames of source paths containing this')
+    report.add_argument('--map', default='', help='the GNU ld map of the image (for --parts)')
+    report.add_argument('--parts', default='', help='comma-separated archives whose share to print (libx.a,...)')
     ns = parser.parse_args(args)
     try:
         img = check_teensy40(_load_hex(ns.hex))

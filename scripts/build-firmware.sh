@@ -2,7 +2,9 @@
 # Build the Teensy 4.0 firmware: the sketch (firmware/teensy/rfpt_teensy), the firmware core and a
 # Teensy 4 core, with Debian's arm-none-eabi-gcc, into build/firmware-teensy40:
 #   rfpt_teensy.hex (flash it: firmware/README.md), rfpt_teensy.elf, rfpt_teensy.map, *.su
-# then print the memory use (FLASH, RAM1 = ITCM + DTCM, RAM2 = OCRAM) and the largest stack frames.
+# then print the memory use (FLASH, RAM1 = ITCM + DTCM, RAM2 = OCRAM), the shares of the controller
+# core, the firmware core, the sketch, libm and the Teensy core (from the map), and the largest
+# stack frames.
 #
 #   scripts/build-firmware.sh [--core DIR]     build (the core: --core, else $TEENSY_CORE_DIR, else
 #                                              where Teensyduino, arduino-cli or PlatformIO put it)
@@ -95,5 +97,6 @@ fi
 echo "[$prog] Teensy 4 core: $core_dir; $(arm-none-eabi-gcc --version | head -1)" >&2
 cmake --build "$out" --parallel "$(nproc 2>/dev/null || echo 2)"
 fw_image report "$out/rfpt_teensy.elf" "$out/rfpt_teensy.hex" --stack-usage "$out" \
-  --stack-filter "$here/firmware/"
+  --stack-filter "$here/firmware/" --map "$out/rfpt_teensy.map" \
+  --parts librfpt_ctrl_core.a,librfpt_fw_core.a,rfpt_teensy.ino.obj,libm.a,libteensy4_core.a
 echo "[$prog] flash it: teensy_loader_cli --mcu=TEENSY40 -w -v $out/rfpt_teensy.hex (firmware/README.md)" >&2

@@ -196,3 +196,31 @@ def test_teensy_loader_cli_reads_the_built_hex(build):
                           text=True, timeout=60)
     n_bytes = fw_image.check_teensy40(fw_image.read_ihex(hex_path.read_text())).n_bytes
     assert f'{n_bytes} bytes' in proc.stdout, proc.stdout + proc.stderr   # then: no board here
+
+
+def test_archive_use_reads_the_kept_input_sections_of_a_map():
+    m = '\n'.join([
+        'Discarded input sections',
+        ' .text._ZN3foo3barEv',
+        '                0x00000000       0x40 librfpt_ctrl_core.a(controller.cpp.obj)',
+        '',
+        'Memory Configuration',
+        'Linker script and memory map',
+        ' .text._ZN9rfpt_core10Controller4stepEdddd',
+        '                0x00000120      0x8a4 /b/librfpt_ctrl_core.a(controller.cpp.obj)',
+        ' .text.rfpt_ctrl_step',
+        '                0x000009c4        0x8 librfpt_ctrl_core.a(capi.cpp.obj)',
+        ' .rodata.kNames 0x20000100       0x30 librfpt_ctrl_core.a(capi.cpp.obj)',
+        ' .bss           0x20001000        0x0 librfpt_ctrl_core.a(capi.cpp.obj)',
+        ' .bss._ZN12_GLOBAL__N_16g_ctrlE',
+        '                0x20002000     0x5040 CMakeFiles/rfpt_teensy.elf.dir/rfpt_teensy/rfpt_teensy.ino.obj',
+        ' .text.sin      0x00002000      0x1b0 /usr/lib/arm-none-eabi/newlib/thumb/v7e-m+dp/hard/libm.a(libm_a-s_sin.o)',
+        ' *(.text*)',
+    ])
+    use = fw_image.archive_use(m, ['librfpt_ctrl_core.a', 'rfpt_teensy.ino.obj', 'libm.a', 'libnone.a'])
+    assert use['librfpt_ctrl_core.a'] == {'code': 0x8a4 + 0x8, 'data': 0x30, 'bss': 0}
+    assert use['rfpt_teensy.ino.obj'] == {'code': 0, 'data': 0, 'bss': 0x5040}
+    assert use['libm.a'] == {'code': 0x1b0, 'data': 0, 'bss': 0}
+    assert use['libnone.a'] == {'code': 0, 'data': 0, 'bss': 0}
+    with pytest.raises(ValueError, match='not a GNU ld map'):
+        fw_image.archive_use('nothing here', ['libm.a'])
