@@ -75,7 +75,7 @@ def test_the_controller_core_on_the_m7_agrees_with_the_host_core(images, tmp_pat
     m7 = on_m7(images / 'ctrl_vectors.elf', f'{vec}.json', f'{vec}.f64', '--compare', str(ref))
     assert m7.returncode == 0, m7.stdout + m7.stderr
     m = re.search(r'(\d+) values compared, (\d+) not bit-identical, worst relative difference (\S+)', m7.stdout)
-    # measured: 5584200 values, 270511 not bit-identical (newlib's libm rounds some results 1 ulp away
+    # measured: 5584200 values, 270511 not bit-identical (newlib's libm rounds some results differently
     # from glibc's: the trajectory's q^N at step 1570, for one), worst 2.59e-10
     assert m and int(m.group(1)) > 5_000_000 and float(m.group(3)) <= 1e-9, m7.stdout
     assert m7.stdout.rstrip().endswith('ctrl_vectors: OK')

@@ -130,8 +130,8 @@ struct Sink {
       return;
     }
     // e = q^N - q is the difference of two numbers of the size of q^N: its scale is theirs (the
-    // board's libm rounds sin() of the trajectory 1 ulp away from glibc's at some steps, which is
-    // 1e-9 of an e of a few microradians)
+    // board's libm rounds cos() of the trajectory differently from glibc's at some steps: 1.8e-15 rad
+    // of q^N at step 1570, 1.2e-9 of the e of 1.5 microradians there)
     const double q_n_scale = std::fabs(ref_buf.size() > kQnIndex ? ref_buf[kQnIndex] : 0.0);
     for (std::size_t i = 0; i < n; ++i) {
       const double a = ref_buf[i], b = v[i];
