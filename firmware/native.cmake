@@ -13,7 +13,8 @@ add_library(rfpt_ctrl_obj OBJECT
     ${CTRL_DIR}/rfpt_ctrl/param_spec.cpp
     ${CTRL_DIR}/rfpt_ctrl/hammerstein.cpp
     ${CTRL_DIR}/rfpt_ctrl/controller.cpp
-    ${CTRL_DIR}/rfpt_ctrl/capi.cpp)
+    ${CTRL_DIR}/rfpt_ctrl/capi.cpp
+    ${CTRL_DIR}/rfpt_ctrl/supervisor.cpp)
 target_include_directories(rfpt_ctrl_obj PUBLIC ${CTRL_DIR})
 target_compile_options(rfpt_ctrl_obj PRIVATE ${RFPT_WARNINGS} ${RFPT_NATIVE_FP_FLAGS} -fno-exceptions -fno-rtti)
 add_library(rfpt_ctrl_core STATIC $<TARGET_OBJECTS:rfpt_ctrl_obj>)
