@@ -67,6 +67,8 @@ qemu_executable(fuzz_parser ${FW_DIR}/tests/fuzz_parser.cpp)
 file(GLOB RFPT_CTRL_SOURCES CONFIGURE_DEPENDS ${FW_DIR}/rfpt_ctrl_core/src/rfpt_ctrl/*.cpp)
 add_library(rfpt_ctrl_core STATIC ${RFPT_CTRL_SOURCES})
 target_include_directories(rfpt_ctrl_core PUBLIC ${FW_DIR}/rfpt_ctrl_core/src)
+# the board's supervisor windows (rfpt_sup.h): saturation_stop_window_s up to 30 s, the others 10 s
+target_compile_definitions(rfpt_ctrl_core PUBLIC RFPT_SUP_MAX_STOP_BLOCKS=3000 RFPT_SUP_MAX_BLOCKS=1000)
 target_compile_options(rfpt_ctrl_core PRIVATE ${COMMON} ${RFPT_WARNINGS} -fno-exceptions -fno-rtti
     -ffp-contract=off -fno-fast-math)
 qemu_executable(ctrl_vectors ${FW_DIR}/tests/ctrl_vectors.cpp)

@@ -121,6 +121,11 @@ TEST_CASE("BoardController.StepsTheCoreInJointUnits") {
 
 namespace {
 
+BoardController& shared_controller() {
+  static BoardController c;
+  return c;
+}
+
 class OnBoardTest {
  protected:
   OnBoardTest() {
@@ -163,7 +168,7 @@ class OnBoardTest {
 
   rfpt_fw::HostHal hal;
   rfpt_fw::Firmware fw{hal};
-  BoardController ctrl;
+  BoardController& ctrl = shared_controller();  // static: its storage is large on the host
   ToyMotor motor;
   std::uint16_t session = 0x4444;
   std::uint16_t seq = 0;
@@ -234,4 +239,55 @@ TEST_CASE("OnBoard.NeedsAConfiguredController") {
   fw.attach_controller(&unconfigured);
   CHECK_FALSE(fw.start_onboard());
   CHECK_FALSE(fw.onboard());
+}
+
+TEST_CASE_FIXTURE(OnBoardTest, "OnBoard.TheSupervisorLatchesAStallAtPwm0") {
+  // the shaft held (the encoder does not move) while the controller drives it: after stall_time_s
+  // (0.5 s) of PWM at its limit without motion the board's supervisor latches STALL, PWM 0
+  REQUIRE(fw.start_onboard());
+  send(frame(FrameType::kArm));
+  int at_limit = 0, k = 0;
+  for (; k < 3000 && rfpt_sup_grade(ctrl.supervisor()) != 2; ++k) {
+    if (k % 50 == 0) send(ping());
+    hal.now_us += 1000;
+    hal.encoder = 0;  // held
+    fw.tick();
+    hal.tx.clear();
+    at_limit += std::abs(hal.pwm_out) == 255;
+  }
+  REQUIRE_EQ(rfpt_sup_grade(ctrl.supervisor()), 2);
+  rfpt_sup_event ev{};
+  REQUIRE_EQ(rfpt_sup_get_event(ctrl.supervisor(), rfpt_sup_event_count(ctrl.supervisor()) - 1, &ev), 0);
+  CHECK_EQ(ev.kind, 2);
+  CHECK_EQ(ev.fault, 16);  // STALL (rfpt_common/faults.py)
+  CHECK_GT(at_limit, 400);
+  CHECK_EQ(ctrl.view()->status, RFPT_CTRL_STATUS_SAFE_STOP);
+  CHECK_EQ(hal.pwm_out, 0);
+  for (int i = 0; i < 100; ++i) {
+    if (i % 50 == 0) send(ping());
+    tick();
+    CHECK_EQ(hal.pwm_out, 0);  // latched
+  }
+  CHECK_EQ(fw.state(), McuState::kArmed);
+  // ARM again (after a DISARM) starts controller and supervisor afresh
+  send(frame(FrameType::kDisarm));
+  send(frame(FrameType::kArm));
+  tick();
+  CHECK_EQ(rfpt_sup_grade(ctrl.supervisor()), 0);
+  CHECK_EQ(ctrl.view()->status, RFPT_CTRL_STATUS_OK);
+}
+
+TEST_CASE("BoardController.RefusesASupervisorWindowItCannotHold") {
+  static BoardController bc;
+  rfpt_param_error err{};
+  rfpt_ctrl_params p = RFPT_CTRL_PARAMS_DEFAULT;
+  p.saturation_stop_window_s = 600.0;  // the spec's longest: 60 000 blocks
+  const int got = bc.configure(p, kCpr, 0.0, &err);
+  if (RFPT_SUP_MAX_STOP_BLOCKS < 60000) {
+    CHECK_EQ(got, BoardController::kWindowTooLong);
+    CHECK_FALSE(bc.configured());
+  } else {
+    CHECK_EQ(got, 0);  // the host build holds the spec's windows
+    CHECK(bc.configured());
+  }
 }

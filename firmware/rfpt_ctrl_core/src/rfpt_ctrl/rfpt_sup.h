@@ -31,6 +31,8 @@ extern "C" {
 #ifndef RFPT_SUP_MAX_BLOCKS
 #define RFPT_SUP_MAX_BLOCKS 6000
 #endif
+/** Bytes that hold an rfpt_sup of this build (>= rfpt_sup_sizeof(): its windows and 4 KiB). */
+#define RFPT_SUP_STORAGE_BYTES (8u * (5u * RFPT_SUP_MAX_BLOCKS + RFPT_SUP_MAX_STOP_BLOCKS) + 4096u)
 /** Events kept (the first ones since reset; a safe stop ends the list). */
 #define RFPT_SUP_MAX_EVENTS 16
 
@@ -48,6 +50,8 @@ size_t rfpt_sup_sizeof(void);
 size_t rfpt_sup_alignof(void);
 /** Construct in storage with the controller's (validated) parameters; NULL: storage too small or a window too long. */
 rfpt_sup* rfpt_sup_init(void* storage, size_t size, const rfpt_ctrl_params* p);
+/** 1 when the windows of `p` fit this build's storage (rfpt_sup_init and rfpt_sup_configure take it). */
+int rfpt_sup_fits(const rfpt_ctrl_params* p);
 /** Take retuned thresholds (state kept; a window restarts when its length changes). 0, or -1 for a window too long. */
 int rfpt_sup_configure(rfpt_sup* s, const rfpt_ctrl_params* p);
 /** Everything back to the start (with the controller's reset). */

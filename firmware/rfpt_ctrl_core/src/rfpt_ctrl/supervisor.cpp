@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <new>
 
 #include "rfpt_ctrl/rfpt_sup.h"
@@ -11,6 +12,8 @@
 namespace {
 
 constexpr double kBlockS = 0.01;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInterruptionMinS = 0.01;
 constexpr double kAtLimitMarginPwm = 0.5;
 constexpr int kGradeOk = 0, kGradeDegraded = 1, kGradeStopped = 2;
@@ -57,7 +60,7 @@ struct rfpt_sup {
   int grade = kGradeOk;
   bool forecast_off = false;
   double not_contracting = 0.0;
-  double t_end = -INFINITY;
+  double t_end = -kInf;
   bool have_t_last = false;
   double t_last = 0.0, samples_last = 0.0;
   double sat = 0.0, sat_sign = 0.0;
@@ -65,10 +68,10 @@ struct rfpt_sup {
   bool sticky_off = false, gated = false;
   Window<RFPT_SUP_MAX_BLOCKS> sat_win, err_win, y_win, nc_win, steps_win;
   Window<RFPT_SUP_MAX_STOP_BLOCKS> stop_win;
-  double stall_s = 0.0, stall_q = NAN, rev_s = 0.0, rev_v0 = 0.0;
+  double stall_s = 0.0, stall_q = kNan, rev_s = 0.0, rev_v0 = 0.0;
   int rev_sign = 0;
   bool sat_degraded = false, err_degraded = false;
-  double recover_until = -INFINITY, allowance0 = 0.0;
+  double recover_until = -kInf, allowance0 = 0.0;
   double trace_p = 0.0;
   bool reset_requested = false;
   int n_events = 0;
@@ -101,16 +104,27 @@ struct rfpt_sup {
   }
 };
 
-int rfpt_sup::configure(const rfpt_ctrl_params& p) {
+namespace {
+
+/// Supervisor.configure's block length and window lengths [blocks]; false if one does not fit.
+bool window_lengths(const rfpt_ctrl_params& p, double* block_s, int lengths[3]) {
   const double dt = p.dt_s;
   const int block_steps = std::max(py_round(kBlockS / dt), 1);
-  const double bs = block_steps * dt;
-  const int lengths[3] = {std::max(py_round(p.saturation_window_s / bs), 1),
-                          std::max(py_round(p.saturation_stop_window_s / bs), 1),
-                          std::max(py_round(p.model_window_s / bs), 1)};
-  if (lengths[0] > RFPT_SUP_MAX_BLOCKS || lengths[1] > RFPT_SUP_MAX_STOP_BLOCKS || lengths[2] > RFPT_SUP_MAX_BLOCKS) {
-    return -1;
-  }
+  *block_s = block_steps * dt;
+  lengths[0] = std::max(py_round(p.saturation_window_s / *block_s), 1);
+  lengths[1] = std::max(py_round(p.saturation_stop_window_s / *block_s), 1);
+  lengths[2] = std::max(py_round(p.model_window_s / *block_s), 1);
+  return lengths[0] <= RFPT_SUP_MAX_BLOCKS && lengths[1] <= RFPT_SUP_MAX_STOP_BLOCKS &&
+         lengths[2] <= RFPT_SUP_MAX_BLOCKS;
+}
+
+}  // namespace
+
+int rfpt_sup::configure(const rfpt_ctrl_params& p) {
+  const double dt = p.dt_s;
+  double bs = 0.0;
+  int lengths[3];
+  if (!window_lengths(p, &bs, lengths)) return -1;
   dt_s = dt;
   block_s = bs;
   pwm_limit = p.pwm_limit;
@@ -126,7 +140,7 @@ int rfpt_sup::configure(const rfpt_ctrl_params& p) {
   error_grace_s = p.error_grace_s;
   recovery_time_s = p.recovery_time_s;
   // the reference's peak speed, eq 34: qd^N_max = A_t w_t
-  qd_ref_max = std::fabs(p.trajectory_amplitude_rad) * 2.0 * M_PI * p.trajectory_frequency_hz;
+  qd_ref_max = std::fabs(p.trajectory_amplitude_rad) * 2.0 * 3.141592653589793 * p.trajectory_frequency_hz;
   model_error_ratio_max = p.model_error_ratio_max;
   forecast_trust_ratio = p.forecast_trust_ratio;
   contraction_share_max = p.contraction_share_max;
@@ -146,7 +160,7 @@ void rfpt_sup::reset() {
   n_events = 0;
   forecast_off = false;
   not_contracting = 0.0;
-  t_end = -INFINITY;
+  t_end = -kInf;
   have_t_last = false;
   samples_last = 0.0;
   sat = sat_sign = 0.0;
@@ -154,11 +168,11 @@ void rfpt_sup::reset() {
   sticky_off = gated = false;
   new_windows();
   stall_s = 0.0;
-  stall_q = NAN;
+  stall_q = kNan;
   rev_s = rev_v0 = 0.0;
   rev_sign = 0;
   sat_degraded = err_degraded = false;
-  recover_until = -INFINITY;
+  recover_until = -kInf;
   allowance0 = 0.0;
 }
 
@@ -194,7 +208,7 @@ bool rfpt_sup::block(double t_s, double samples, double e_rad, double q_rad, dou
   forecast_off = held || gated || stopped();
   sat = sat_sign = 0.0;
   if (stopped()) {
-    t_end = -INFINITY;  // every sample from now on: block() answers the latch
+    t_end = -kInf;  // every sample from now on: block() answers the latch
     return true;
   }
   return false;
@@ -268,7 +282,7 @@ double rfpt_sup::allowance(double t_s) const {
 
 void rfpt_sup::check_error(double t_s, double e) {
   const double a = allowance(t_s);
-  if (a == 0.0 && recover_until > -INFINITY) recover_until = -INFINITY;
+  if (a == 0.0 && recover_until > -kInf) recover_until = -kInf;
   if (t_s <= error_grace_s) return;
   if (e > error_stop_rad + a) {
     stop(t_s, kDivergence, e);
@@ -337,7 +351,14 @@ void hook(void* user, const rfpt_ctrl_block* b, rfpt_ctrl_block_answer* a) {
 
 extern "C" {
 
+static_assert(sizeof(rfpt_sup) <= RFPT_SUP_STORAGE_BYTES, "RFPT_SUP_STORAGE_BYTES holds an rfpt_sup");
+
 size_t rfpt_sup_sizeof(void) { return sizeof(rfpt_sup); }
+int rfpt_sup_fits(const rfpt_ctrl_params* p) {
+  double bs = 0.0;
+  int lengths[3];
+  return window_lengths(*p, &bs, lengths) ? 1 : 0;
+}
 size_t rfpt_sup_alignof(void) { return alignof(rfpt_sup); }
 
 rfpt_sup* rfpt_sup_init(void* storage, size_t size, const rfpt_ctrl_params* p) {

@@ -15,9 +15,17 @@ int BoardController::configure(const rfpt_ctrl_params& p, double counts_per_rev,
   if (!(std::isfinite(counts_per_rev) && counts_per_rev > 0.0 && std::isfinite(q0_rad))) return -1;
   const int reason = rfpt_ctrl_validate(&p, err);
   if (reason != RFPT_PARAM_OK) return reason;
+  if (rfpt_sup_fits(&p) == 0) return kWindowTooLong;
   rfpt_ctrl* c = rfpt_ctrl_init(storage_, sizeof storage_, &p, err);
-  if (c == nullptr) return -1;  // validated above: only the storage can refuse
+  rfpt_sup* s = c != nullptr ? rfpt_sup_init(sup_storage_, sizeof sup_storage_, &p) : nullptr;
+  if (s == nullptr) {  // validated and checked above: only the storage can refuse
+    ctrl_ = nullptr;
+    sup_ = nullptr;
+    return -1;
+  }
   ctrl_ = c;
+  sup_ = s;
+  rfpt_sup_attach(sup_, ctrl_);
   // rad per count = 2π / counts_per_rev
   rad_per_count_ = kTwoPi / counts_per_rev;
   q0_rad_ = q0_rad;
@@ -27,11 +35,19 @@ int BoardController::configure(const rfpt_ctrl_params& p, double counts_per_rev,
 
 int BoardController::retune(const rfpt_ctrl_params& p, rfpt_param_error* err) {
   if (ctrl_ == nullptr) return -1;
-  return rfpt_ctrl_set_params(ctrl_, &p, err);
+  if (rfpt_sup_fits(&p) == 0) return kWindowTooLong;
+  const int reason = rfpt_ctrl_set_params(ctrl_, &p, err);
+  if (reason != RFPT_PARAM_OK) return reason;
+  rfpt_sup_configure(sup_, &p);  // fits: checked above
+  rfpt_sup_attach(sup_, ctrl_);  // the saturation level follows pwm_limit
+  return 0;
 }
 
 void BoardController::start() {
-  if (ctrl_ != nullptr) rfpt_ctrl_reset(ctrl_, 0, 0.0);
+  if (ctrl_ != nullptr) {
+    rfpt_ctrl_reset(ctrl_, 0, 0.0);
+    rfpt_sup_reset(sup_);
+  }
   have_t0_ = false;
   t_s_ = 0.0;
   command_pwm_ = 0.0;
