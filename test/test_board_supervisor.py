@@ -12,7 +12,6 @@ import ctypes
 
 import pytest
 
-from rfpt_common import native
 from rfpt_common.cparams import fill_struct
 from rfpt_common.faults import BY_NAME
 from rfpt_controller.native import NativeRfptController, _Api
