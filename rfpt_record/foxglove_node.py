@@ -50,8 +50,9 @@ from rfpt_record.recorder_params import bench_name, import_message_type
 
 #: The nodes whose parameters the server exposes (relative: under the bench's namespace).
 PARAMETER_NODES = ('controller', 'sim')
-#: How long a parameter service call may take before the client is told it failed [s].
-SERVICE_TIMEOUT_S = 2.0
+#: How long a parameter service call may take before the client is told it failed [s] (a node's
+#: first list_parameters on a loaded 2-core host took more than 2 s).
+SERVICE_TIMEOUT_S = 5.0
 #: The receive thread's sleep after draining (one wake-up serves several messages) [s].
 RECEIVE_BATCH_S = 0.002
 

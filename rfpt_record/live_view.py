@@ -1,8 +1,9 @@
 """Live view of a bench in Foxglove: a WebSocket server with one channel per bench topic (no rclpy).
 
-The server is the Foxglove SDK's (``foxglove-sdk``; WebSocket subprotocol ``foxglove.sdk.v1``, the
-``foxglove.websocket.v1`` protocol under its newer name: a client that offers only the old name is
-refused at the handshake, HTTP 400). Each
+The server is the Foxglove SDK's (``foxglove-sdk``), behind a front door on the user's address
+(:mod:`rfpt_record.ws_front`) that serves both names of the protocol: ``foxglove.sdk.v1``, the one
+the SDK speaks, and ``foxglove.websocket.v1``, the older name of the same protocol that older
+Foxglove apps and ws-protocol clients offer (the SDK alone refuses those at the handshake). Each
 testbench topic (:data:`rfpt_common.contract.BENCH_TOPICS`) is one channel named as recordings name
 it (its bench name, ``/joint_states`` for ``/b1/joint_states``), with the ROS 2 schema the MCAP
 recorder writes (encoding ``ros2msg``, text from :func:`rfpt_common.msgdefs.full_definition`) and
@@ -39,11 +40,14 @@ from foxglove.websocket import Capability, ServerListener
 
 from rfpt_common import cdr, msgdefs
 from rfpt_record.exact_cdr import converter
+from rfpt_record.ws_front import SubprotocolFront
 
 DEFAULT_HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
-#: The WebSocket subprotocol a client asks for (the SDK accepts this one, not ``foxglove.websocket.v1``).
+#: The WebSocket subprotocol name the SDK speaks.
 SUBPROTOCOL = 'foxglove.sdk.v1'
+#: The older name of the same protocol (the ws-protocol specification's), served by the front door.
+LEGACY_SUBPROTOCOL = 'foxglove.websocket.v1'
 #: Samples waiting for the forwarding thread; beyond this they are dropped and counted.
 DEFAULT_MAX_QUEUE_MESSAGES = 20_000
 #: Outgoing messages the SDK keeps per client (its ``message_backlog_size``): a client that does not
@@ -159,6 +163,7 @@ class LiveView:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._forward_loop, name='foxglove-forward', daemon=True)
         self.server = None
+        self.front: SubprotocolFront | None = None
         self.clients: set = set()
         self.refusals = 0
 
@@ -177,13 +182,21 @@ class LiveView:
         """
         caps = [Capability.Parameters] if self.parameters is not None else []
         try:
+            # the SDK on a loopback port behind the front door (rfpt_record/ws_front.py), which takes
+            # both names of the protocol on the user's address
             self.server = foxglove.start_server(
-                name='rfpt_testbench', host=self.host, port=self.port, capabilities=caps,
+                name='rfpt_testbench', host='127.0.0.1', port=0, capabilities=caps,
                 server_listener=_Listener(self), context=self._context,
                 message_backlog_size=CLIENT_BACKLOG_MESSAGES)
         except Exception as exc:  # the SDK raises its own error types
             raise RuntimeError(f'cannot serve on {self.host}:{self.port}: {exc}') from None
-        self.port = self.server.port
+        self.front = SubprotocolFront(self.host, self.port, self.server.port, log=self.log)
+        try:
+            self.port = self.front.start()
+        except OSError as exc:
+            self.server.stop()
+            self.server = None
+            raise RuntimeError(f'cannot serve on {self.host}:{self.port}: {exc}') from None
         self._thread.start()
         return self.port
 
@@ -275,6 +288,9 @@ class LiveView:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
+        if self.front is not None:
+            self.front.close()
+            self.front = None
         if self.server is not None:
             self.server.stop()
             self.server = None

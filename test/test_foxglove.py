@@ -25,7 +25,7 @@ import websockets
 from helpers import wait_for
 from rfpt_common import msgdefs
 from rfpt_common.contract import BENCH_TOPICS
-from rfpt_record.live_view import SUBPROTOCOL, parse_address, start_line
+from rfpt_record.live_view import LEGACY_SUBPROTOCOL, SUBPROTOCOL, parse_address, start_line
 from rfpt_sim.experiment import ExperimentConfig, run_experiment
 
 pytestmark = pytest.mark.ros
@@ -49,7 +49,8 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                ws = await websockets.connect(f'ws://{address}', subprotocols=[SUBPROTOCOL], open_timeout=5)
+                # the protocol's specified name (the SDK's own name is served as well: the handshake test)
+                ws = await websockets.connect(f'ws://{address}', subprotocols=[LEGACY_SUBPROTOCOL], open_timeout=5)
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -288,9 +289,10 @@ def test_addresses_and_the_start_line():
 
 
 @pytest.mark.unit
-def test_a_client_offering_only_the_old_subprotocol_name_is_refused():
-    """The SDK accepts ``foxglove.sdk.v1`` (docs/FOXGLOVE.md): a client offering only
-    ``foxglove.websocket.v1`` gets HTTP 400 at the handshake, and one offering both is served."""
+def test_both_names_of_the_protocol_are_served_and_other_handshakes_answered():
+    """A client offering ``foxglove.websocket.v1`` only, ``foxglove.sdk.v1`` only, or both is served
+    with a name it offered (rfpt_record/ws_front.py); an unknown subprotocol gets the SDK's HTTP 400;
+    a client that never ends its request head is closed, and the server serves the next one."""
     from rfpt_record.live_view import LiveView
 
     view = LiveView([(t.root_name, t.type_name) for t in BENCH_TOPICS], port=0)
@@ -299,13 +301,25 @@ def test_a_client_offering_only_the_old_subprotocol_name_is_refused():
     async def handshake(protocols):
         try:
             async with websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=protocols, open_timeout=10) as ws:
-                return ws.subprotocol
+                first = json.loads(await asyncio.wait_for(ws.recv(), 10))
+                return ws.subprotocol, first['op']
         except websockets.exceptions.InvalidStatus as exc:
             return exc.response.status_code
 
     try:
-        assert asyncio.run(handshake(['foxglove.websocket.v1'])) == 400
-        assert asyncio.run(handshake(['foxglove.websocket.v1', SUBPROTOCOL])) == SUBPROTOCOL
+        assert asyncio.run(handshake([LEGACY_SUBPROTOCOL])) == (LEGACY_SUBPROTOCOL, 'serverInfo')
+        assert asyncio.run(handshake([SUBPROTOCOL])) == (SUBPROTOCOL, 'serverInfo')
+        assert asyncio.run(handshake([LEGACY_SUBPROTOCOL, SUBPROTOCOL])) == (SUBPROTOCOL, 'serverInfo')
+        assert asyncio.run(handshake(['no.such.protocol'])) == 400
+        with socket.create_connection(('127.0.0.1', port), timeout=10) as raw:
+            raw.sendall(b'GET / HTTP/1.1\r\nHost: x\r\n' + b'X-Pad: ' + b'a' * 20000)
+            raw.settimeout(10)
+            try:
+                assert raw.recv(100) == b''   # closed without an answer
+            except ConnectionResetError:
+                pass
+        assert asyncio.run(handshake([LEGACY_SUBPROTOCOL])) == (LEGACY_SUBPROTOCOL, 'serverInfo')
+        assert view.front.legacy_clients == 2
     finally:
         view.close()
 
