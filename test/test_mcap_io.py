@@ -170,6 +170,29 @@ def test_flat_stamp_and_nonfinite_values():
     assert back.position[3] == 1e308
 
 
+
+@settings(max_examples=120, deadline=None, derandomize=True)
+@given(name=st.lists(st.sampled_from(['a', 'b', 'motor', 'xy']), max_size=3),
+       counts=st.lists(st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 3)), min_size=1, max_size=6),
+       stamp=st.integers(0, 2 ** 31 - 1))
+def test_repeated_layouts_decode_as_rosbags_reads_them(name, counts, stamp):
+    """``decode_joint_state`` reads a layout it has seen from its offsets: a stream of messages
+    whose lengths repeat with other names or other array counts decodes as rosbags reads each."""
+    for k, (n_p, n_v, n_e) in enumerate(counts * 2):
+        values = [float(stamp % 97 + k + i) for i in range(n_p + n_v + n_e)]
+        names = name if k % 2 else [x.replace('a', 'b') for x in name]   # same length, other bytes
+        msg = joint_state(stamp, k, '', names, values[:n_p], values[n_p:n_p + n_v], values[n_p + n_v:])
+        data = cdr.encode_joint_state(msg)
+        ref = TYPESTORE.deserialize_cdr(data, JS)
+        for buf in (data, data + b'\x00\x00'):   # rmw may hand over alignment padding
+            ours = cdr.decode_joint_state(buf)
+            assert ours.name == list(ref.name) and ours.header.frame_id == ref.header.frame_id
+            assert ours.stamp_ns == stamp * 1_000_000_000 + k
+            for field in ('position', 'velocity', 'effort'):
+                got = getattr(ours, field)
+                assert got.dtype == np.float64
+                np.testing.assert_array_equal(got, getattr(ref, field))
+
 @pytest.mark.parametrize('bad', [
     {'name': ['a\x00b']},
     {'name': [3]},
