@@ -388,11 +388,13 @@ class CampaignJob:
     spring: bool
     steps: int
     cfg: ExperimentConfig
+    start: int = 0   # member of the plant's family of starts (rfpt_sim.family.family_configs)
 
 
 def run_job(job: CampaignJob) -> dict:
     """Run and classify one job; a failure comes back as data (``error``), the campaign goes on."""
-    row = {'plant': job.plant.index, 'kind': job.plant.kind, 'spring': job.spring, 'steps': job.steps}
+    row = {'plant': job.plant.index, 'kind': job.plant.kind, 'spring': job.spring, 'steps': job.steps,
+           'start': job.start}
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = run_experiment(job.cfg, keep_series=True)
@@ -406,8 +408,15 @@ def run_job(job: CampaignJob) -> dict:
 
 
 def campaign_jobs(base: ExperimentConfig, plants: Sequence[PlantSample], springs: Sequence[bool] = (False, True),
-                  steps: Sequence[int] = (1, 3)) -> list[CampaignJob]:
-    """Every plant × spring × s as a job on ``base``'s controller configuration and run length."""
+                  steps: Sequence[int] = (1, 3), starts: int = 1) -> list[CampaignJob]:
+    """Every plant × spring × s × start as a job on ``base``'s controller configuration and run length.
+
+    ``starts`` > 1: each plant × spring × s runs as a family of starts 1e-9 rad apart
+    (:func:`rfpt_sim.family.family_configs`); :func:`pairs_of` judges s = 3 against s = 1 on the
+    family's median, every run counts for runaways and stops.
+    """
+    from rfpt_sim.family import family_configs
+
     ctrl = protocol_controller(base.controller, base.seconds, base.controller_overrides)
     jobs = []
     for sample in plants:
@@ -416,7 +425,8 @@ def campaign_jobs(base: ExperimentConfig, plants: Sequence[PlantSample], springs
             for s in steps:
                 cfg = ExperimentConfig(controller=dict(ctrl, steps=s), plant=copy.deepcopy(plant),
                                        seconds=base.seconds, window=base.window, engine=base.engine)
-                jobs.append(CampaignJob(sample, spring, s, cfg))
+                members = family_configs(cfg, size=starts) if starts > 1 else [cfg]
+                jobs += [CampaignJob(sample, spring, s, member, i) for i, member in enumerate(members)]
     return jobs
 
 
@@ -455,9 +465,35 @@ class Pair:
         return self.s3[index] / self.s1[index] if self.s1[index] > 0 else math.inf
 
 
+#: Outcomes from best to worst: a family of starts has its worst member's.
+OUTCOME_ORDER = ('tracks', 'degraded', 'safe_stop', 'runaway')
+
+
+def merge_starts(rows: Sequence[dict]) -> dict:
+    """One plant × spring × s over its family of starts: the medians of ``e_max``, ``mu_e`` and
+    ``sigma_e``, the worst member's ``outcome`` (:data:`OUTCOME_ORDER`), the first stop, any runaway,
+    the first member's error; a single run as it is."""
+    if len(rows) == 1:
+        return rows[0]
+    errors = [r for r in rows if 'error' in r]
+    if errors:
+        return dict(errors[0])
+    worst = max(rows, key=lambda r: OUTCOME_ORDER.index(r['outcome']))
+    merged = dict(worst, starts=len(rows))
+    for index in ('e_max', 'mu_e', 'sigma_e'):
+        merged[index] = float(np.median([r[index] for r in rows]))
+    merged['safe_stop'] = next((r['safe_stop'] for r in rows if r['safe_stop']), None)
+    merged['runaway'] = any(r['runaway'] for r in rows)
+    return merged
+
+
 def pairs_of(plants: Sequence[PlantSample], rows: Sequence[dict]) -> list[Pair]:
-    """Group the runs into :class:`Pair` s (plant × spring)."""
-    by = {(r['plant'], r['spring'], r['steps']): r for r in rows}
+    """Group the runs into :class:`Pair` s (plant × spring), each side merged over its starts
+    (:func:`merge_starts`)."""
+    grouped: dict = {}
+    for r in rows:
+        grouped.setdefault((r['plant'], r['spring'], r['steps']), []).append(r)
+    by = {key: merge_starts(members) for key, members in grouped.items()}
     out = []
     for p in plants:
         for spring in (False, True):
@@ -560,7 +596,8 @@ def _worst(plants: Sequence[PlantSample], rows: Sequence[dict], pairs: Sequence[
 
 def _run_brief(r: Mapping[str, Any]) -> dict:
     stall = r['stall']
-    return {'spring': r['spring'], 'steps': r['steps'], 'outcome': r['outcome'], 'e_max': r['e_max'],
+    return {'spring': r['spring'], 'steps': r['steps'], 'start': r.get('start', 0), 'outcome': r['outcome'],
+            'e_max': r['e_max'],
             'mu_e': r['mu_e'], 'saturation_share': r['saturation_share'],
             'safe_stop': r['safe_stop']['reason'] if r['safe_stop'] else None, 'degrades': len(r['degrades']),
             'beyond_motor': r['beyond_motor'], 'headroom': r['headroom'], 'follower_lag_rad': r['follower_lag_rad'],

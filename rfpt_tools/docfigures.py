@@ -840,8 +840,8 @@ def _witness_robustness(d: dict) -> str:
     w = d['worst'][0]
     box = {n: tuple(v) for n, v in d['box'].items()}
     sample = rb.PlantSample(0, 'witness', dict(dict.fromkeys(box, 1.0), **w['params']))
-    job, = rb.campaign_jobs(ExperimentConfig(plant=PLANT_PARAMS.defaults(), seconds=d['seconds']), [sample],
-                            springs=(w['spring'],), steps=(w['steps'],))
+    job = rb.campaign_jobs(ExperimentConfig(plant=PLANT_PARAMS.defaults(), seconds=d['seconds']), [sample],
+                           springs=(w['spring'],), steps=(w['steps'],), starts=w.get('start', 0) + 1)[-1]
     now = rb.run_job(job)['e_max']
     return '' if now == w['e_max'] else f"{w['plant']} spring {w['spring']} s={w['steps']}: e_max {now!r} now, {w['e_max']!r} stored"
 

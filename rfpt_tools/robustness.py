@@ -31,6 +31,9 @@ PROG = 'rfpt-robustness'
 DEFAULT_PLANTS = 200
 #: Default run length [s]: the paper's protocol at half length (200 plants in minutes on two cores).
 DEFAULT_SECONDS = 20.0
+#: Default starts per plant × spring × s: one run of a closed loop this chaotic at the reversals
+#: decides nothing (docs/ROBUSTNESS.md); three give a median.
+DEFAULT_STARTS = 3
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--jobs', type=int, metavar='J', help='parallel processes (default: CPU count)')
     ap.add_argument('--seconds', type=float, default=DEFAULT_SECONDS, metavar='T',
                     help=f'run length (default {DEFAULT_SECONDS:g}); shorter runs keep the protocol in proportion')
+    ap.add_argument('--starts', type=int, default=DEFAULT_STARTS, metavar='K',
+                    help=f'runs per plant, spring and s, starts 1e-9 rad apart (default {DEFAULT_STARTS}): s = 3 '
+                         "is judged against s = 1 on the family's median e_max, every run counts for runaways "
+                         'and stops')
     ap.add_argument('--spring', choices=('both', 'on', 'off'), default='both', help='spring settings (default both)')
     ap.add_argument('--no-extremes', action='store_true', help='no single-parameter extremes')
     ap.add_argument('--vary', metavar='NAME,...', help='only these box parameters (default: all of them)')
@@ -83,6 +90,8 @@ def check_options(ns: argparse.Namespace):
         raise ParamError('plants', f'must be >= 0, got {ns.plants}')
     if ns.jobs is not None and ns.jobs < 1:
         raise ParamError('jobs', f'must be >= 1, got {ns.jobs}')
+    if not 1 <= ns.starts <= 25:
+        raise ParamError('starts', f'must be in [1, 25], got {ns.starts}')
     if ns.top < 0:
         raise ParamError('top', f'must be >= 0, got {ns.top}')
     exp = argparse.Namespace(params_file=ns.params_file, set=ns.set, steps=None, spring=None,
@@ -111,7 +120,7 @@ def campaign(ns: argparse.Namespace, base, box: dict) -> tuple:
 
     plants = rb.sample_plants(ns.plants, ns.seed, box, extremes=not ns.no_extremes)
     springs = {'both': (False, True), 'on': (True,), 'off': (False,)}[ns.spring]
-    jobs = rb.campaign_jobs(base, plants, springs)
+    jobs = rb.campaign_jobs(base, plants, springs, starts=ns.starts)
     t0 = time.monotonic()
     rows = rb.run_campaign(jobs, ns.jobs, on_done=None if ns.quiet else progress_bar(t0))
     wall = time.monotonic() - t0
@@ -159,6 +168,7 @@ def settings(ns: argparse.Namespace, base, box: dict, wall_s: float, jobs: list,
     ctrl = jobs[0].cfg.controller if jobs else base.controller
     window = jobs[0].cfg.scoring_window() if jobs else base.scoring_window()
     return {'seed': ns.seed, 'engine': base.engine, 'lhs_plants': ns.plants, 'extremes': not ns.no_extremes,
+            'starts': ns.starts,
             'seconds': base.seconds,
             'window_s': list(window), 'deformation_start_s': ctrl['deformation_start_step'] * ctrl['dt_s'],
             'multistep_start_s': ctrl['multistep_start_step'] * ctrl['dt_s'],
@@ -172,15 +182,15 @@ def write_csv(path: str, plants, rows: list) -> None:
     """One row per run: the plant's factors, the indices and the verdict."""
     names = list(plants[0].factors) if plants else []
     by_index = {p.index: p for p in plants}
-    cols = ['plant', 'kind', 'spring', 'steps', 'outcome', 'runaway', 'beyond_motor', 'headroom', 'e_max', 'mu_e', 'sigma_e',
-            'saturation_share', 'safe_stop', 'safe_stop_t_s', 'degrades', 'stall_t_s', 'stall_margin_nm', 'cpu_s',
+    cols = ['plant', 'kind', 'spring', 'steps', 'start', 'outcome', 'runaway', 'beyond_motor', 'headroom', 'e_max',
+            'mu_e', 'sigma_e', 'saturation_share', 'safe_stop', 'safe_stop_t_s', 'degrades', 'stall_t_s', 'stall_margin_nm', 'cpu_s',
             'error'] + names
     with open(path, 'w', newline='', encoding='utf-8') as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for r in rows:
             stop, stall = r.get('safe_stop'), r.get('stall')
-            w.writerow([r['plant'], r['kind'], int(r['spring']), r['steps'], r.get('outcome', 'error'),
+            w.writerow([r['plant'], r['kind'], int(r['spring']), r['steps'], r.get('start', 0), r.get('outcome', 'error'),
                         int(r.get('runaway', False)), r.get('beyond_motor') or '', r.get('headroom'), r.get('e_max'),
                         r.get('mu_e'), r.get('sigma_e'), r.get('saturation_share'),
                         stop['reason'] if stop else '', stop['t_s'] if stop else '', len(r.get('degrades', [])),

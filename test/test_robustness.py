@@ -304,9 +304,34 @@ def test_summary_counts_and_ratios():
     assert 'runaways                      3' in text and 'divergence 1' in text
 
 
+def test_a_family_of_starts_is_judged_on_its_median_and_its_worst_outcome():
+    """s = 3 against s = 1 on the medians of each side's starts; one stopped start stops the side."""
+    ones = dict.fromkeys(rb.BOX, 1.0)
+    plants = [rb.PlantSample(0, 'nominal', ones), rb.PlantSample(1, 'lhs', dict(ones, inertia_kg_m2=2.0))]
+
+    def row(i, s, start, e, stop=None):
+        return {'plant': i, 'kind': plants[i].kind, 'spring': True, 'steps': s, 'start': start, 'e_max': e,
+                'mu_e': e / 10, 'sigma_e': e, 'saturation_share': 0.0, 'outcome': 'safe_stop' if stop else 'tracks',
+                'runaway': False, 'follower_lag_rad': None, 'safe_stop': stop, 'degrades': [],
+                'supervised': stop is not None, 'stall': None, 'headroom': 2.0, 'beyond_motor': None}
+    # plant 0: one chaotic s = 3 start at 2x s = 1, the median at 0.6x; plant 1: one s = 3 start stopped
+    rows = [row(0, 1, k, e) for k, e in enumerate((0.010, 0.011, 0.009))]
+    rows += [row(0, 3, k, e) for k, e in enumerate((0.006, 0.020, 0.0062))]
+    rows += [row(1, 1, k, 0.01) for k in range(3)]
+    rows += [row(1, 3, 0, 0.008), row(1, 3, 1, 0.3, {'reason': 'divergence', 't_s': 4.0}), row(1, 3, 2, 0.008)]
+    s = rb.summarize(plants, rows)
+    assert s['runs'] == 12 and s['safe_stops']['total'] == 1 and s['s1_kept'] == 2
+    assert s['s3_over_s1_e_max']['max'] == pytest.approx(0.0062 / 0.010)
+    assert s['s3_no_stop_share'] == pytest.approx(0.5) and s['s3_over_1p5'] == 0
+    merged = rb.merge_starts([r for r in rows if r['plant'] == 1 and r['steps'] == 3])
+    assert merged['outcome'] == 'safe_stop' and merged['safe_stop']['reason'] == 'divergence'
+    assert merged['e_max'] == pytest.approx(0.008) and merged['starts'] == 3
+
+
 # -------------------------------------------------------------------------------- command line
 def test_cli_rejects_bad_input_before_running(capsys, tmp_path):
     assert cli.main(['--plants', '-1']) == 2
+    assert cli.main(['--starts', '0']) == 2
     assert cli.main(['--vary', 'no_such_parameter']) == 2
     assert cli.main(['--vary', 'spring_friction_nm']) == 2        # 0 on the calibrated plant
     assert cli.main(['--set', 'no_such=1']) == 2
@@ -314,22 +339,24 @@ def test_cli_rejects_bad_input_before_running(capsys, tmp_path):
     existing.write_text('keep')
     assert cli.main(['--csv', str(existing)]) == 2 and existing.read_text() == 'keep'
     err = capsys.readouterr().err
-    assert err.count('rfpt-robustness: error:') == 5
+    assert err.count('rfpt-robustness: error:') == 6
 
 
 @pytest.mark.sim
 def test_cli_json_csv_and_figure(capsys, tmp_path):
     csv_path, fig = tmp_path / 'c.csv', tmp_path / 'c.png'
     rc = cli.main(['--plants', '1', '--no-extremes', '--seconds', '2', '--spring', 'on', '--json', '--quiet',
-                   '--jobs', '1', '--csv', str(csv_path), '--figure', str(fig)])
+                   '--jobs', '1', '--starts', '2', '--csv', str(csv_path), '--figure', str(fig)])
     out = json.loads(capsys.readouterr().out)
     assert rc == (1 if out['runaways'] else 0)
     for key in ('plants', 'runaways', 'safe_stops', 'degrades', 's3_over_s1_e_max', 'worst'):
         assert key in out, key
-    assert out['plants'] == 2 and out['runs'] == 4 and set(out['s3_over_s1_e_max']) == {'p50', 'p95', 'max'}
+    assert out['plants'] == 2 and out['runs'] == 8 and set(out['s3_over_s1_e_max']) == {'p50', 'p95', 'max'}
+    assert out['starts'] == 2
     assert out['window_s'] == [1.25, 2.0] and out['multistep_start_s'] == pytest.approx(0.625)
     lines = csv_path.read_text().splitlines()
-    assert len(lines) == 5 and lines[0].startswith('plant,kind,spring,steps,outcome')
+    assert len(lines) == 9 and lines[0].startswith('plant,kind,spring,steps,start,outcome')
+    assert sorted(line.split(',')[4] for line in lines[1:]) == ['0'] * 4 + ['1'] * 4
     assert fig.stat().st_size > 10_000
 
 
