@@ -577,15 +577,22 @@ def _s3_against_s1(pairs: Sequence[Pair]) -> dict:
 
 
 def _worst(plants: Sequence[PlantSample], rows: Sequence[dict], pairs: Sequence[Pair], top: int) -> tuple:
-    """The worst runs (runaways the controller lost first, then stops, then e_max) and s3/s1 ratios."""
+    """The worst runs (runaways the controller lost first, then stops, then e_max; the worst start of
+    each plant × spring × s) and s3/s1 ratios."""
     by_index = {p.index: p for p in plants}
 
     def badness(r):
         return (r['runaway'] and not r['beyond_motor'], r['runaway'], bool(r['safe_stop']), r['e_max'])
 
     good = sorted((r for r in rows if 'error' not in r), key=badness, reverse=True)
+    seen, firsts = set(), []
+    for r in good:   # one run per plant x spring x s: its worst start
+        key = (r['plant'], r['spring'], r['steps'])
+        if key not in seen:
+            seen.add(key)
+            firsts.append(r)
     runs = [dict(_run_brief(r), plant=by_index[r['plant']].label(), params=by_index[r['plant']].changed())
-            for r in good[:top]]
+            for r in firsts[:top]]
     ratio_pairs = sorted((p for p in pairs if p.ratio('e_max') is not None), key=lambda p: p.ratio('e_max'),
                          reverse=True)
     ratios = [{'plant': p.plant.label(), 'spring': p.spring, 's3_over_s1_e_max': p.ratio('e_max'),

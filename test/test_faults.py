@@ -718,8 +718,10 @@ def test_known_divergent_structure_is_warned_about(capsys):
 
 def test_ctrl_c_on_a_tool_is_one_line_and_exit_130(tmp_path):
     """SIGINT on an offline tool (a sweep with worker processes): ``tool: interrupted``, exit 130."""
+    # the reference engine: 600 s runs take it minutes (the native engine finished all six within 3 s)
     p = subprocess.Popen([_tool('sweep'), '--grid', 'steps=1,2,3', '--grid', 'lambda_per_s=10,15', '--seconds', '600',
-                          '--out', str(tmp_path / 'sweep')], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                          '--engine', 'python', '--out', str(tmp_path / 'sweep')],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     time.sleep(3.0)
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=30)

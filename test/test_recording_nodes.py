@@ -30,6 +30,7 @@ import warnings
 import numpy as np
 import pytest
 
+from rfpt_sim.params import SIM_NODE_PARAMS
 
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -450,10 +451,13 @@ def test_live_bag_read_by_rosbags_types_counts_timestamps(live):
         assert len(stamps[topic]) == counts[topic]['written'], topic
         assert np.all(np.diff(log_times[topic]) >= 0), f'{topic}: log_time not monotonic'
     expected = [k * 1_000_000 for k in range(STEPS)]
-    # joint states (and /clock): every step once; repeats only from the sim's lockstep retries
-    for topic in ('/joint_states', '/clock'):
-        assert sorted(set(stamps[topic])) == expected, topic
-        assert len(stamps[topic]) - STEPS <= live['sim']['retries'], topic
+    # joint states: every step once; /clock: every lockstep_clock_period_s (10 ms) of them; repeats
+    # only from the sim's lockstep retries
+    clock_period_ns = int(round(SIM_NODE_PARAMS.defaults()['lockstep_clock_period_s'] * 1e9))
+    clock_expected = [s for s in expected if s % clock_period_ns == 0]
+    for topic, want in (('/joint_states', expected), ('/clock', clock_expected)):
+        assert sorted(set(stamps[topic])) == want, topic
+        assert len(stamps[topic]) - len(want) <= live['sim']['retries'], topic
     for topic in ('/rfpt/reference', '/rfpt/internals'):
         # reliable: each step once; in stamp order unless DDS retransmitted some (counted 'reordered')
         assert sorted(stamps[topic]) == expected, topic
@@ -628,7 +632,8 @@ def test_sigkill_leaves_readable_file_missing_at_most_about_a_second(live, repla
         assert got == want[:len(got)], f'{topic}: not a contiguous prefix'
         # everything the complete recorder got up to 1 s before the kill is in the killed file
         before = sum(1 for m in full[topic] if m.log_time_ns <= kill_ns - 1_000_000_000)
-        assert before > 500, 'kill came too early to test anything'
+        # /clock comes every lockstep_clock_period_s (10 ms), the loop topics every 1 ms step
+        assert before > (50 if topic == '/clock' else 500), f'{topic}: kill came too early to test anything'
         assert len(got) >= before, (topic, len(got), before)
         assert len(got) < len(want), 'kill came after the end of the replay'
         last = part[topic][-1].log_time_ns

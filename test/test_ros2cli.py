@@ -219,7 +219,8 @@ def test_ros2_run_emulator_and_run_plant_emulator_find_the_installed_firmware_li
     assert summary['fw_ticks'] > 0 and summary['fw_state'] == 'DISARMED'
     out = ros2('run', 'rfpt_testbench', 'run', '--plant', 'emulator', '--mode', 'realtime', '--seconds', '1', '--json',
                timeout_s=180, ok=False)
-    run = json.loads(out.stdout)
+    # one JSON line; `ros2 run` adds its own line when the process exits non-zero
+    run = json.loads(out.stdout.splitlines()[0])
     assert run['plant'] == 'emulator' and run['domain_id'] == int(ros2.env['ROS_DOMAIN_ID']), out.stderr[-2000:]
     assert run['link']['tlm_frames'] > 0 and run['controller_steps_received'] > 0, out.stderr[-2000:]
     # the library is found and the loop runs; whether 1 s of realtime completes is the host's load: on a
