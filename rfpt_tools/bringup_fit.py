@@ -71,6 +71,97 @@ def rest_segments(counts: Sequence[int], applied_pwm: Sequence[float], rest_tick
 DIFF_STEPS = (0.1, 0.05, 0.02, 0.01, 0.005)
 
 
+#: Free travel of the motor before it meets the output, tried per move when the offsets are
+#: profiled (:meth:`MoveProblem.profile`), as fractions of :data:`GAP_SPAN_RAD`.
+GAP_GRID = tuple(-0.05 + 1.1 * i / 16 for i in range(17))
+#: Widest free travel profiled [rad]: twice the widest play of the search range's start.
+GAP_SPAN_RAD = 0.2
+
+
+def _segment_sse(plant, q0: float, pwm: np.ndarray, q_ref: np.ndarray, delta0_rad: float) -> tuple:
+    """One move re-simulated from rest with the output at δ0 = q_m − q_o; (SSE, positions)."""
+    from rfpt_sim.fit_plant import simulate_segment
+
+    q, _ = simulate_segment(plant, q0, 0.0, pwm, {'q_out_rad': -delta0_rad, 'omega_out_rad_s': 0.0})
+    r = q - q_ref
+    return float(np.dot(r, r)), q
+
+
+def _start_offset(sign: float, half_play_rad: float, gap_rad: float) -> float:
+    """δ0 = s β − g within the play (and its mesh deflection, 5 %): the output ``gap_rad`` ahead."""
+    lim = 1.05 * half_play_rad
+    return min(max(sign * half_play_rad - sign * gap_rad, -lim), lim)
+
+
+def best_gap(plant, q0: float, pwm: np.ndarray, q_ref: np.ndarray, half_play_rad: float) -> float:
+    """The motor's free travel g before it meets the output that re-simulates a move best.
+
+    The motor-side encoder does not see where the output sits in the play after a move from rest
+    (its last bounce decides), so the start offset is profiled per move: δ0 = s β − g (s the sign
+    of the move's first PWM), the best g of :data:`GAP_GRID`, then the vertex of the parabola through
+    it and its neighbours,
+
+    .. math:: g^* = g_b - \frac{h}{2}\frac{S_+ - S_-}{S_+ - 2 S_b + S_-}
+    """
+    nz = np.flatnonzero(pwm)
+    sign = 1.0 if not nz.size or pwm[nz[0]] > 0 else -1.0
+    grid = [f * GAP_SPAN_RAD for f in GAP_GRID]
+    sse = [_segment_sse(plant, q0, pwm, q_ref, _start_offset(sign, half_play_rad, g))[0] for g in grid]
+    b = min(range(len(grid)), key=sse.__getitem__)
+    best = (grid[b], sse[b])
+    if 0 < b < len(grid) - 1 and sse[b + 1] - 2.0 * sse[b] + sse[b - 1] > 0.0:
+        h = grid[1] - grid[0]
+        g = grid[b] - 0.5 * h * (sse[b + 1] - sse[b - 1]) / (sse[b + 1] - 2.0 * sse[b] + sse[b - 1])
+        s_g = _segment_sse(plant, q0, pwm, q_ref, _start_offset(sign, half_play_rad, g))[0]
+        best = (g, s_g) if s_g < best[1] else best
+    return best[0]
+
+
+class MoveProblem:
+    """The shooting problem of the moves from rest: each move re-simulated from ω = 0 with the
+    output a free travel ``gaps[k]`` ahead of the motor (:func:`best_gap`, profiled by
+    :meth:`profile` between the fit's stages, held within a stage). Interface of
+    :class:`rfpt_sim.fit_plant.ShootingProblem` (``residuals``, ``params``, ``segs``, ``names``)."""
+
+    def __init__(self, inner):
+        self._inner = inner
+        self.names, self.runs, self.q_ref = inner.names, inner.runs, inner.q_ref
+        self.segs, self.n_res, self.evaluations = inner.segs, inner.n_res, 0
+        self.gaps = [0.0] * len(self.segs)
+        self.signs = []
+        for j, i0, i1, _q0, _w in self.segs:
+            u = self.runs[j].applied_pwm[i0 + 1:i1 + 1]
+            nz = np.flatnonzero(u)
+            self.signs.append(1.0 if not nz.size or u[nz[0]] > 0 else -1.0)
+
+    def params(self, theta: np.ndarray) -> dict:
+        """The plant configuration with θ."""
+        return self._inner.params(theta)
+
+    def _moves(self, theta: np.ndarray):
+        plants = self._inner.plants(theta)
+        half_play = 0.5 * float(self.params(theta)['backlash_rad'])
+        for k, (j, i0, i1, q0, _w) in enumerate(self.segs):
+            yield k, plants[j], q0, self.runs[j].applied_pwm[i0 + 1:i1 + 1], self.q_ref[j][i0 + 1:i1 + 1], half_play
+
+    def profile(self, theta: np.ndarray) -> None:
+        """Each move's free travel at θ (:func:`best_gap`)."""
+        self.gaps = [best_gap(plant, q0, u, q_ref, hp) for _k, plant, q0, u, q_ref, hp in self._moves(theta)]
+
+    def simulate(self, theta: np.ndarray, _omega0=None) -> list:
+        """Re-simulated positions of every move (samples i0+1 … i1)."""
+        out = []
+        for k, plant, q0, u, q_ref, hp in self._moves(theta):
+            out.append(_segment_sse(plant, q0, u, q_ref, _start_offset(self.signs[k], hp, self.gaps[k]))[1])
+        self.evaluations += 1
+        return out
+
+    def residuals(self, theta: np.ndarray, omega0=None) -> np.ndarray:
+        """All moves' r_k = q^sim_k − q̃_k [rad], concatenated."""
+        sims = self.simulate(theta, omega0)
+        return np.concatenate([s - self.q_ref[j][i0 + 1:i1 + 1] for s, (j, i0, i1, _, _) in zip(sims, self.segs)])
+
+
 def _problem(recordings: Sequence, base: Mapping, names: Sequence[str], q0_rad: float, rad_per_count: float,
              engine: str):
     """The fitter's shooting problem on the rest-to-rest segments (start velocity 0, not fitted)."""
@@ -83,7 +174,7 @@ def _problem(recordings: Sequence, base: Mapping, names: Sequence[str], q0_rad: 
     if len(prob.segs) <= len(names):
         raise FitError(f'{len(prob.segs)} moves from rest recorded: too few to fit {len(names)} parameters')
     prob.n_res = sum(i1 - i0 for _, i0, i1, _, _ in prob.segs)
-    return prob
+    return MoveProblem(prob)
 
 
 def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: float, rad_per_count: float,
@@ -113,9 +204,11 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     w0 = np.zeros(len(prob.segs))
     rms0 = None
     for stage, step in enumerate(DIFF_STEPS):
+        prob.profile(theta)
         theta, _w, info = fit_stage(prob, theta, w0, lo, hi, scale, False, 40 * len(names), step, None, stage,
                                      0, 0.0, tol=1e-8)
         rms0 = info['rms_start_rad'] if rms0 is None else rms0
+    prob.profile(theta)
     res = {'params': {n: float(v) for n, v in zip(names, theta)}, 'plant': prob.params(theta),
            'rms_error_rad': float(np.sqrt(np.mean(np.square(prob.residuals(theta, w0))))),
            'rms_error_initial_rad': rms0, 'segments': len(prob.segs), 'evaluations': prob.evaluations,

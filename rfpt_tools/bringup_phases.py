@@ -174,6 +174,16 @@ def _hold(pwm: float, seconds: float, dt_s: float) -> list:
     return [float(pwm)] * int(round(seconds / dt_s))
 
 
+def _ramp(a: float, b: float, seconds: float, dt_s: float) -> list:
+    n = int(round(seconds / dt_s))
+    return [a + (b - a) * (k + 1) / n for k in range(n)]
+
+
+#: Coast levels after the plateaus as multiples of the break-away PWM (0: the H-bridge off; the others
+#: on both sides of where the drive starts, the dead zone, while the shaft still turns).
+COAST_FRACTIONS = (0.0, 0.4, 0.55, 0.7)
+
+
 def friction_program(breakaway_pwm: float, pwm_ceiling: float, dt_s: float = 1e-3) -> Schedule:
     """The open-loop excitation of the friction and inertia phase (module docstring).
 
@@ -191,10 +201,12 @@ def friction_program(breakaway_pwm: float, pwm_ceiling: float, dt_s: float = 1e-
     pwm: list = []
     for i, frac in enumerate(PROGRAM_FRACTIONS):
         level = min(frac * ub, top)
-        # a coast at PWM 0, or just above/below where the drive starts (the dead zone) every other level
-        coast = 0.0 if i % 2 == 0 else 0.55 * ub
         for sign in (1.0, -1.0):
-            pwm += _hold(sign * level, 0.4, dt_s) + _hold(sign * coast, 0.3, dt_s) + _hold(0.0, 0.2, dt_s)
+            # a plateau, then a coast at one level of COAST_FRACTIONS, then a ramp down to 0 through
+            # the dead zone while the shaft still turns (the kink where the drive ends)
+            coast = COAST_FRACTIONS[(i + (sign < 0)) % len(COAST_FRACTIONS)] * ub
+            pwm += _hold(sign * level, 0.4, dt_s) + _hold(sign * coast, 0.25, dt_s)
+            pwm += _ramp(sign * level, 0.0, 0.5, dt_s) + _hold(0.0, 0.3, dt_s)
     for frac in (0.85, 0.7):
         for sign in (1.0, -1.0):
             # kick over the break-away, then hold below it: the low-speed friction
@@ -203,8 +215,10 @@ def friction_program(breakaway_pwm: float, pwm_ceiling: float, dt_s: float = 1e-
     for sign in (1.0, -1.0, 1.0, -1.0):
         # from rest against the last motion: the gear play crossed, then the output met
         pwm += _hold(sign * min(1.3 * ub, top), 0.15, dt_s) + _hold(0.0, 0.3, dt_s)
-    for sign in (1.0, -1.0):
-        # a reversal under drive
+    for sign, rev_s in ((1.0, 0.0), (-1.0, 0.0), (1.0, 0.3), (-1.0, 0.3)):
+        # a reversal under drive (sudden, or slow: a ramp through zero); the output stays pressed
+        # against the motor during the plateau, so the play is crossed from a known side
         level = min(1.6 * ub, top)
-        pwm += _hold(sign * level, 0.25, dt_s) + _hold(-sign * level, 0.25, dt_s) + _hold(0.0, 0.3, dt_s)
+        pwm += _hold(sign * level, 0.3, dt_s) + (_ramp(sign * level, -sign * level, rev_s, dt_s) if rev_s else [])
+        pwm += _hold(-sign * level, 0.25, dt_s) + _hold(0.0, 0.3, dt_s)
     return Schedule(pwm)
