@@ -190,7 +190,7 @@ def main(args=None) -> int:
     if not 1 <= ns.plants <= 1000:
         print(f'bringup_family: error: --plants: 1 to 1000, got {ns.plants}', file=sys.stderr)
         return 2
-    say = None if ns.json else (lambda t: print(t, flush=True))
+    say = (lambda t: print(t, file=sys.stderr if ns.json else sys.stdout, flush=True))
     res = run_family(ns.plants, ns.seed, ns.plant, ns.rerun, ns.engine, say)
     if ns.json:
         print(json.dumps(res, default=float))

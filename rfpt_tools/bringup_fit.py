@@ -35,6 +35,8 @@ __all__ = ['FIT_NAMES', 'fit_recordings', 'intervals', 'summary_rows', 'format_t
 FIT_NAMES = ('inertia_kg_m2', 'coulomb_friction_nm', 'static_friction_nm', 'viscous_friction_nm_s_per_rad',
              'dead_zone_pwm', 'backlash_rad')
 
+#: Twin benches of the parametric bootstrap (:func:`twin_spread`) per fit.
+TWINS = 4
 #: Relative step of the central differences of the intervals.
 CI_STEP = 0.02
 #: Two-sided 95 % normal quantile.
@@ -178,7 +180,7 @@ def _problem(recordings: Sequence, base: Mapping, names: Sequence[str], q0_rad: 
 
 
 def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: float, rad_per_count: float,
-                   names: Sequence[str] = FIT_NAMES, engine: str = 'native') -> dict:
+                   names: Sequence[str] = FIT_NAMES, engine: str = 'native', twins: int = TWINS) -> dict:
     """Fit ``names`` to the phases' recordings (start values and fixed values from ``base``).
 
     Simulation-error least squares (:func:`rfpt_sim.fit_plant.fit_stage`, the fitter of
@@ -216,7 +218,80 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     sigma = intervals(res)
     res['sigma'] = sigma
     res['intervals'] = {n: (res['params'][n] - Z95 * s, res['params'][n] + Z95 * s) for n, s in sigma.items()}
+    if twins:
+        res['twins'] = twin_spread(recordings, res['plant'], names, theta, (lo, hi, scale), q0_rad, rad_per_count,
+                                   engine, twins)
+        res['intervals'] = twin_intervals(res['params'], res['intervals'], res['twins'])
     return res
+
+
+#: Two-sided 97.5 % quantiles of Student's t by degrees of freedom.
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def twin_recordings(recordings: Sequence, plant: Mapping, offset_frac: float, engine: str) -> list:
+    """The recordings replayed on a simulated twin of the fitted plant: the same applied PWM, one tick
+    after the other, from the output sitting ``offset_frac`` × β off the centre of the play."""
+    from rfpt_sim.native import make_plant
+    from rfpt_tools.bringup_bench import Recording
+
+    twin = make_plant(dict(plant), engine)
+    twin.q_out_rad = twin.q_rad - offset_frac * 0.5 * float(plant['backlash_rad'])
+    out = []
+    for rec in recordings:
+        new = Recording(rec.name, rec.dt_s)
+        for u in rec.applied_pwm:
+            twin.step(u)
+            new.add(twin.encoder_counts(), twin.applied_pwm)
+        twin.step(0.0)
+        out.append(new)
+    return out
+
+
+def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], theta: np.ndarray, box: tuple,
+                q0_rad: float, rad_per_count: float, engine: str, twins: int) -> np.ndarray:
+    """Parametric bootstrap: the fitted plant θ̂ as a simulated twin of the bench, driven by the same
+    PWM (:func:`twin_recordings`, the output started at a different place in the play each time), and
+    fitted again from θ̂ (the last two stages of :data:`DIFF_STEPS`). Returns the twins' estimates
+    θ̂*_b, one row each: what the fit makes of a plant it knows, here."""
+    from rfpt_sim.fit_plant import fit_stage
+
+    lo, hi, scale = box
+    ests = []
+    for b in range(twins):
+        frac = -0.8 + 1.6 * b / max(twins - 1, 1)
+        prob = _problem(twin_recordings(recordings, plant, frac, engine), plant, names, q0_rad, rad_per_count, engine)
+        th = np.array(theta, dtype=float)
+        for stage, step in enumerate(DIFF_STEPS[-2:]):
+            prob.profile(th)
+            th, _w, _info = fit_stage(prob, th, np.zeros(len(prob.segs)), lo, hi, scale, False, 20 * len(names),
+                                      step, None, stage, 0, 0.0, tol=1e-8)
+        ests.append(th)
+    return np.array(ests)
+
+
+def twin_intervals(params: Mapping[str, float], stat: Mapping[str, tuple], ests: np.ndarray) -> dict:
+    """95 % intervals widened by what the twins show (:func:`twin_spread`).
+
+    With the twins' deviations :math:`d_b = \hat\theta^*_b - \hat\theta`, their mean (the fit's bias
+    at θ̂) :math:`\bar d` and spread :math:`s_d`, the interval holds both θ̂ and the bias-corrected
+    θ̂ − d̄, each ± the half-width of the prediction interval of one more twin (and at least the
+    statistical half-width ``stat``):
+
+    .. math:: [\min(\hat\theta, \hat\theta - \bar d) - w,\ \max(\hat\theta, \hat\theta - \bar d) + w],
+              \qquad w = \max\big(t_{0.975,B-1}\, s_d \sqrt{1 + 1/B},\ w_{stat}\big)
+    """
+    out = {}
+    n_b = ests.shape[0]
+    for i, (name, v) in enumerate(params.items()):
+        d = ests[:, i] - v
+        mean = float(np.mean(d))
+        sd = float(np.std(d, ddof=1)) if n_b > 1 else abs(mean)
+        lo_s, hi_s = stat[name]
+        w = max(T975.get(n_b - 1, 2.0) * sd * math.sqrt(1.0 + 1.0 / n_b), 0.5 * (hi_s - lo_s))
+        c0, c1 = min(v, v - mean), max(v, v - mean)
+        out[name] = (c0 - w, c1 + w)
+    return out
 
 
 def _jacobian(prob, theta: np.ndarray, w0: np.ndarray) -> tuple:
