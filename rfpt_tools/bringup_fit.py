@@ -103,7 +103,7 @@ def best_gap(plant, q0: float, pwm: np.ndarray, q_ref: np.ndarray, half_play_rad
     of the move's first PWM), the best g of :data:`GAP_GRID`, then the vertex of the parabola through
     it and its neighbours,
 
-    .. math:: g^* = g_b - \frac{h}{2}\frac{S_+ - S_-}{S_+ - 2 S_b + S_-}
+    .. math:: g^* = g_b - \\frac{h}{2}\\frac{S_+ - S_-}{S_+ - 2 S_b + S_-}
     """
     nz = np.flatnonzero(pwm)
     sign = 1.0 if not nz.size or pwm[nz[0]] > 0 else -1.0
@@ -219,7 +219,7 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     res['sigma'] = sigma
     res['intervals'] = {n: (res['params'][n] - Z95 * s, res['params'][n] + Z95 * s) for n, s in sigma.items()}
     if twins:
-        res['twins'] = twin_spread(recordings, res['plant'], names, theta, (lo, hi, scale), q0_rad, rad_per_count,
+        res['twins'] = twin_spread(recordings, res['plant'], names, theta, (lo, hi, scale), (q0_rad, rad_per_count),
                                    engine, twins)
         res['intervals'] = twin_intervals(res['params'], res['intervals'], res['twins'])
     return res
@@ -249,7 +249,7 @@ def twin_recordings(recordings: Sequence, plant: Mapping, offset_frac: float, en
 
 
 def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], theta: np.ndarray, box: tuple,
-                q0_rad: float, rad_per_count: float, engine: str, twins: int) -> np.ndarray:
+                encoder: tuple, engine: str, twins: int) -> np.ndarray:
     """Parametric bootstrap: the fitted plant θ̂ as a simulated twin of the bench, driven by the same
     PWM (:func:`twin_recordings`, the output started at a different place in the play each time), and
     fitted again from θ̂ (the last two stages of :data:`DIFF_STEPS`). Returns the twins' estimates
@@ -257,6 +257,7 @@ def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], thet
     from rfpt_sim.fit_plant import fit_stage
 
     lo, hi, scale = box
+    q0_rad, rad_per_count = encoder
     ests = []
     for b in range(twins):
         frac = -0.8 + 1.6 * b / max(twins - 1, 1)
@@ -273,13 +274,13 @@ def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], thet
 def twin_intervals(params: Mapping[str, float], stat: Mapping[str, tuple], ests: np.ndarray) -> dict:
     """95 % intervals widened by what the twins show (:func:`twin_spread`).
 
-    With the twins' deviations :math:`d_b = \hat\theta^*_b - \hat\theta`, their mean (the fit's bias
-    at θ̂) :math:`\bar d` and spread :math:`s_d`, the interval holds both θ̂ and the bias-corrected
+    With the twins' deviations :math:`d_b = \\hat\\theta^*_b - \\hat\\theta`, their mean (the fit's bias
+    at θ̂) :math:`\\bar d` and spread :math:`s_d`, the interval holds both θ̂ and the bias-corrected
     θ̂ − d̄, each ± the half-width of the prediction interval of one more twin (and at least the
     statistical half-width ``stat``):
 
-    .. math:: [\min(\hat\theta, \hat\theta - \bar d) - w,\ \max(\hat\theta, \hat\theta - \bar d) + w],
-              \qquad w = \max\big(t_{0.975,B-1}\, s_d \sqrt{1 + 1/B},\ w_{stat}\big)
+    .. math:: [\\min(\\hat\\theta, \\hat\\theta - \\bar d) - w,\\ \\max(\\hat\\theta, \\hat\\theta - \\bar d) + w],
+              \\qquad w = \\max\\big(t_{0.975,B-1}\\, s_d \\sqrt{1 + 1/B},\\ w_{stat}\\big)
     """
     out = {}
     n_b = ests.shape[0]
