@@ -1,24 +1,29 @@
 """The fit of ``rfpt-bringup``: the plant identified from its designed excitation, with an interval per parameter.
 
 Plain Python (numpy, SciPy), no rclpy. The recordings of the break-away and the friction phases
-(:class:`rfpt_tools.bringup_bench.Recording`) go to the multiple-shooting fitter of
-``rfpt-fit-plant`` (:func:`rfpt_sim.fit_plant.fit_plant`: the plant of rfpt_sim/plant.py
-re-simulated from the measured state, segment by segment, driven by the applied PWM). Only the moves
-from rest are fitted (:func:`rest_segments`): each starts from a known state. The
-electrical constants (supply voltage, resistance, k_e, k_t) are taken as configured: with them
-fixed, the excitation separates the dead zone (the coasts near it), inertia (the steps), Coulomb and
-viscous friction (the plateaus), static friction (the break-away) and the backlash (the steps
-against the last motion).
+(:class:`rfpt_tools.bringup_bench.Recording`) go to the least-squares fitter of ``rfpt-fit-plant``
+(:func:`rfpt_sim.fit_plant.fit_stage`: the plant of rfpt_sim/plant.py re-simulated driven by the
+applied PWM). Only the moves from rest are fitted (:func:`rest_segments`): each starts at ω = 0.
+Where the output side sits in the backlash at the start of a move is not seen by the motor-side
+encoder (the output's last bounces in the play decide it), so it is profiled out per move
+(:func:`best_gap`: the motor's free travel before it meets the output, chosen between the fit's
+stages and held within one). The electrical constants (supply voltage, resistance, k_e, k_t) are
+taken as configured: with them fixed, the excitation separates the dead zone (the coasts about it
+and the ramps down through it), inertia (the steps), Coulomb and viscous friction (the plateaus),
+static friction (the break-away) and the backlash (the reversals under drive).
 
-Intervals: cluster-robust (sandwich) covariance of the least-squares estimate with the moves
-from rest as clusters (the residuals within a move are correlated; moves nearly independent):
+Intervals, 95 %: the cluster-robust (sandwich) covariance of the least-squares estimate with the
+moves from rest as clusters,
 
 .. math:: \\operatorname{cov}\\hat\\theta = H^{-1}\\Big(\\sum_s J_s^T r_s r_s^T J_s\\Big) H^{-1}
           \\frac{S}{S - p},\\qquad H = \\sum_s J_s^T J_s
 
-(:math:`J_s` the move's parameter Jacobian by central differences, S moves, p parameters), and the interval :math:`\\hat\\theta_i \\pm 1.96\\sigma_i`. It is
-the statistical interval of this data under this model; a model that does not fit the bench (a
-friction the model lacks) is not in it: the fit's RMS error says how well the model explains the data.
+(:math:`J_s` the move's parameter Jacobian by central differences, S moves, p parameters), widened
+by a parametric bootstrap (:func:`twin_spread`, :func:`twin_intervals`): the fitted plant as a
+simulated twin driven by the same PWM, fitted again the same way. The twins show the fit's bias and
+spread near the fitted plant; they do not hold a model error the simulator shares (a friction the
+model lacks), and the family check measures how often the intervals hold the truth
+(docs/BRINGUP.md).
 """
 from __future__ import annotations
 
@@ -36,7 +41,7 @@ FIT_NAMES = ('inertia_kg_m2', 'coulomb_friction_nm', 'static_friction_nm', 'visc
              'dead_zone_pwm', 'backlash_rad')
 
 #: Twin benches of the parametric bootstrap (:func:`twin_spread`) per fit.
-TWINS = 4
+TWINS = 3
 #: Relative step of the central differences of the intervals.
 CI_STEP = 0.02
 #: Two-sided 95 % normal quantile.
@@ -199,7 +204,7 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     base = PLANT_PARAMS.validate(dict(base))
     names = [n for n in names if n != 'backlash_rad' or base['output_inertia_kg_m2'] > 0.0]
     prob = _problem(recordings, base, names, q0_rad, rad_per_count, engine)
-    theta = np.array([float(base[n]) for n in names])
+    theta = theta_start = np.array([float(base[n]) for n in names])
     box = [bounds_for(n, float(base[n]), None) for n in names]
     lo, hi = np.array([b[0] for b in box]), np.array([b[1] for b in box])
     scale = np.where(theta > 0, np.abs(theta), (hi - lo) / 10.0)
@@ -219,8 +224,8 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     res['sigma'] = sigma
     res['intervals'] = {n: (res['params'][n] - Z95 * s, res['params'][n] + Z95 * s) for n, s in sigma.items()}
     if twins:
-        res['twins'] = twin_spread(recordings, res['plant'], names, theta, (lo, hi, scale), (q0_rad, rad_per_count),
-                                   engine, twins)
+        res['twins'] = twin_spread(recordings, res['plant'], names, theta_start, (lo, hi, scale),
+                                   (q0_rad, rad_per_count), engine, twins)
         res['intervals'] = twin_intervals(res['params'], res['intervals'], res['twins'])
     return res
 
@@ -252,8 +257,9 @@ def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], thet
                 encoder: tuple, engine: str, twins: int) -> np.ndarray:
     """Parametric bootstrap: the fitted plant θ̂ as a simulated twin of the bench, driven by the same
     PWM (:func:`twin_recordings`, the output started at a different place in the play each time), and
-    fitted again from θ̂ (the last two stages of :data:`DIFF_STEPS`). Returns the twins' estimates
-    θ̂*_b, one row each: what the fit makes of a plant it knows, here."""
+    fitted again as the bench was, from the same start values ``theta`` (every stage of
+    :data:`DIFF_STEPS`). Returns the twins' estimates θ̂*_b, one row each: what the fit makes of a
+    plant it knows, near the bench's."""
     from rfpt_sim.fit_plant import fit_stage
 
     lo, hi, scale = box
@@ -263,9 +269,9 @@ def twin_spread(recordings: Sequence, plant: Mapping, names: Sequence[str], thet
         frac = -0.8 + 1.6 * b / max(twins - 1, 1)
         prob = _problem(twin_recordings(recordings, plant, frac, engine), plant, names, q0_rad, rad_per_count, engine)
         th = np.array(theta, dtype=float)
-        for stage, step in enumerate(DIFF_STEPS[-2:]):
+        for stage, step in enumerate(DIFF_STEPS):
             prob.profile(th)
-            th, _w, _info = fit_stage(prob, th, np.zeros(len(prob.segs)), lo, hi, scale, False, 20 * len(names),
+            th, _w, _info = fit_stage(prob, th, np.zeros(len(prob.segs)), lo, hi, scale, False, 40 * len(names),
                                       step, None, stage, 0, 0.0, tol=1e-8)
         ests.append(th)
     return np.array(ests)

@@ -15,9 +15,11 @@ and the board over the serial link (:mod:`rfpt_tools.bringup_bench`).
 * **Friction and inertia**: :func:`friction_program`, an open-loop PWM program
   (:class:`Schedule`) scaled by the measured break-away PWM: constant-PWM plateaus both ways at
   several levels (steady speeds: Coulomb and viscous friction; the step from rest: inertia), each
-  followed by a coast (PWM 0, or a PWM near the dead zone: where the drive starts), kicked
-  low-speed holds (the Stribeck region and static friction), and steps from rest against the
-  last motion (the motor crosses the gear play before it meets the output: backlash).
+  followed by a coast at one of four levels about the dead zone and a ramp down to 0 through it
+  while the shaft still turns (where the drive starts: the dead zone), kicked low-speed holds
+  (the Stribeck region and static friction), steps from rest against the last motion, and
+  reversals under drive, sudden and ramped (the output pushed against the motor's leading flank
+  during the plateau crosses the play from a known side: backlash).
 
 :class:`PhaseGuard` bounds every phase: a PWM ceiling (commands clipped to it), a travel window
 about the position the phase started at, and a time limit; leaving the window or the time ends the
