@@ -108,7 +108,8 @@ def run_breakaway(bench, recordings: list) -> dict:
                  'friction; the fit separates them)', rec.seconds, breakaway_pwm=[up, down])
 
 
-def run_friction(bench, recordings: list, breakaway: list, base: dict, engine: str) -> dict:
+def run_friction(bench, recordings: list, breakaway: list, base: dict, engine: str,
+                 twins: Optional[int] = None) -> dict:
     """The friction and inertia phase: the designed excitation, then the fit."""
     from rfpt_sim.fit_plant import FitError
     from rfpt_tools.bringup_fit import fit_recordings, summary_rows
@@ -120,7 +121,7 @@ def run_friction(bench, recordings: list, breakaway: list, base: dict, engine: s
         return bad
     recordings.append(rec)
     try:
-        res = fit_recordings(recordings, base, bench.q0_rad, bench.rad_per_count, engine=engine)
+        res = fit_recordings(recordings, base, bench.q0_rad, bench.rad_per_count, engine=engine, twins=twins)
     except FitError as exc:
         return phase('friction', False, f'the fit failed: {exc}', rec.seconds)
     rms_counts = res['rms_error_rad'] / bench.rad_per_count
@@ -129,7 +130,7 @@ def run_friction(bench, recordings: list, breakaway: list, base: dict, engine: s
                  rms_error_rad=res['rms_error_rad'], table=summary_rows(res), plant=res['plant'])
 
 
-def run_phases(bench, base: dict, engine: str, progress=None) -> list:
+def run_phases(bench, base: dict, engine: str, progress=None, twins: Optional[int] = None) -> list:
     """All phases in order, stopping at the first that fails; the bench ends at PWM 0.
 
     Raises
@@ -152,7 +153,7 @@ def run_phases(bench, base: dict, engine: str, progress=None) -> list:
         elif name == 'breakaway':
             res = run_breakaway(bench, recordings)
         else:
-            res = run_friction(bench, recordings, out[-1]['breakaway_pwm'], base, engine)
+            res = run_friction(bench, recordings, out[-1]['breakaway_pwm'], base, engine, twins)
         res['wall_s'] = round(time.monotonic() - t0, 3)
         out.append(res)
         say(f"      {'ok' if res['passed'] else 'FAILED'}: {res['reason']}")
@@ -175,6 +176,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--out', metavar='FILE.yaml', help="write the fitted plant as a 'sim:' parameter file")
     ap.add_argument('--overwrite', action='store_true', help='replace an existing --out file')
     ap.add_argument('--engine', choices=('native', 'python'), default='native', help='plant of the sim and the fit')
+    ap.add_argument('--twins', type=int, default=None, metavar='N',
+                    help='simulated twins of the fitted plant that widen the intervals (default 3; 0: the '
+                         'statistical interval only, one fit)')
     ap.add_argument('--json', action='store_true', help='print the result as one JSON object')
     ap.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
     return ap
@@ -242,7 +246,7 @@ def _run_bench(ns, plant: dict, say) -> tuple:
             bench = SerialBench(values)
         bench.phase = ''
         try:
-            return run_phases(bench, {}, ns.engine, say), ''
+            return run_phases(bench, {}, ns.engine, say, ns.twins), ''
         except KeyboardInterrupt:
             return [], bench.phase or 'start'
 
@@ -273,6 +277,8 @@ def main(args=None) -> int:
             raise ParamError('port', '--plant serial needs --port')
         if ns.plant == 'serial' and (ns.set or ns.params_file):
             raise ParamError('set', '--set and --params-file describe a simulated or emulated bench, not a board')
+        if ns.twins is not None and not 0 <= ns.twins <= 20:
+            raise ParamError('twins', f'--twins: 0 to 20, got {ns.twins}')
         plant = _bench_plant(ns)
         problem = output_path_problem(ns.out, ns.overwrite) if ns.out else ''
         if problem:

@@ -185,7 +185,7 @@ def _problem(recordings: Sequence, base: Mapping, names: Sequence[str], q0_rad: 
 
 
 def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: float, rad_per_count: float,
-                   names: Sequence[str] = FIT_NAMES, engine: str = 'native', twins: int = TWINS) -> dict:
+                   names: Sequence[str] = FIT_NAMES, engine: str = 'native', twins: int | None = None) -> dict:
     """Fit ``names`` to the phases' recordings (start values and fixed values from ``base``).
 
     Simulation-error least squares (:func:`rfpt_sim.fit_plant.fit_stage`, the fitter of
@@ -223,6 +223,7 @@ def fit_recordings(recordings: Sequence, base: Mapping[str, object], q0_rad: flo
     sigma = intervals(res)
     res['sigma'] = sigma
     res['intervals'] = {n: (res['params'][n] - Z95 * s, res['params'][n] + Z95 * s) for n, s in sigma.items()}
+    twins = TWINS if twins is None else int(twins)
     if twins:
         res['twins'] = twin_spread(recordings, res['plant'], names, theta_start, (lo, hi, scale),
                                    (q0_rad, rad_per_count), engine, twins)

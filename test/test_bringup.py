@@ -115,6 +115,7 @@ def test_bad_input_exits_2(capsys):
     assert bringup.main(['--plant', 'serial']) == 2 and '--port' in capsys.readouterr().err
     assert bringup.main(['--set', 'bogus=1']) == 2 and "'bogus'" in capsys.readouterr().err
     assert bringup.main(['--plant', 'serial', '--port', '/dev/null', '--set', 'dead_zone_pwm=30']) == 2
+    assert bringup.main(['--twins', '-1']) == 2 and '--twins' in capsys.readouterr().err
 
 
 @needs_fw
@@ -127,7 +128,8 @@ def test_the_whole_command_through_the_emulated_board(tmp_path, capsys):
     # ticks late (15.7 % with a second test suite running beside this one): that run fails its phase,
     # rightly; it is run again
     for _ in range(3):
-        rc = bringup.main(['--plant', 'emulator', '--json', '--quiet', '--out', str(out), '--overwrite'])
+        rc = bringup.main(['--plant', 'emulator', '--json', '--quiet', '--out', str(out), '--overwrite',
+                           '--twins', '0'])
         res = json.loads(capsys.readouterr().out)
         reason = res['phases'][-1]['reason']
         if rc == 0 or not ('WATCHDOG' in reason or 'acted a tick late' in reason):
