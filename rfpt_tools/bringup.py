@@ -174,7 +174,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--params-file', action='append', default=[], metavar='FILE',
                     help="sim/emulator: the bench's plant from a 'sim:' parameter file; repeatable")
     ap.add_argument('--out', metavar='FILE.yaml', help="write the fitted plant as a 'sim:' parameter file")
-    ap.add_argument('--overwrite', action='store_true', help='replace an existing --out file')
+    ap.add_argument('--overwrite', action='store_true', help='replace an existing --out or --report file')
+    ap.add_argument('--report', metavar='FILE.md', help='write a Markdown report with a figure of each phase')
     ap.add_argument('--engine', choices=('native', 'python'), default='native', help='plant of the sim and the fit')
     ap.add_argument('--twins', type=int, default=None, metavar='N',
                     help='simulated twins of the fitted plant that widen the intervals (default 3; 0: the '
@@ -228,7 +229,7 @@ def _report(result: list, ns, interrupted: str = '') -> None:
 
 
 def _run_bench(ns, plant: dict, say) -> tuple:
-    """Build the bench of ``--plant``, run the phases; (result, interrupted phase)."""
+    """Build the bench of ``--plant``, run the phases; (result, interrupted phase, bench)."""
     import contextlib
     import tempfile
 
@@ -246,9 +247,9 @@ def _run_bench(ns, plant: dict, say) -> tuple:
             bench = SerialBench(values)
         bench.phase = ''
         try:
-            return run_phases(bench, {}, ns.engine, say, ns.twins), ''
+            return run_phases(bench, {}, ns.engine, say, ns.twins), '', bench
         except KeyboardInterrupt:
-            return [], bench.phase or 'start'
+            return [], bench.phase or 'start', bench
 
 
 def _start_emulator(stack, plant: dict, tmp: str) -> dict:
@@ -271,7 +272,8 @@ def main(args=None) -> int:
     from rfpt_common.cliutil import error_exit, output_path_problem
     from rfpt_common.paramspec import ParamError
 
-    ns = _parser().parse_args(args)
+    argv = list(sys.argv[1:] if args is None else args)
+    ns = _parser().parse_args(argv)
     try:
         if ns.plant == 'serial' and not ns.port:
             raise ParamError('port', '--plant serial needs --port')
@@ -280,14 +282,15 @@ def main(args=None) -> int:
         if ns.twins is not None and not 0 <= ns.twins <= 20:
             raise ParamError('twins', f'--twins: 0 to 20, got {ns.twins}')
         plant = _bench_plant(ns)
-        problem = output_path_problem(ns.out, ns.overwrite) if ns.out else ''
-        if problem:
-            raise ParamError('out', problem)
+        for opt, path in (('out', ns.out), ('report', ns.report)):
+            problem = output_path_problem(path, ns.overwrite) if path else ''
+            if problem:
+                raise ParamError(opt, problem)
     except (ParamError, ValueError, OSError) as exc:
         return error_exit(PROG, exc)
     say = (lambda _t: None) if ns.quiet else (lambda t: print(f'{PROG}: {t}', file=sys.stderr, flush=True))
     try:
-        result, interrupted = _run_bench(ns, plant, say)
+        result, interrupted, bench = _run_bench(ns, plant, say)
     except (RuntimeError, OSError) as exc:
         return error_exit(PROG, exc, 1)
     if interrupted:
@@ -297,6 +300,10 @@ def main(args=None) -> int:
     passed = all(r['passed'] for r in result)
     if passed and ns.out:
         _write_out(ns.out, result, ns.plant)
+    if ns.report:
+        from rfpt_tools.bringup_report import write_report
+
+        write_report(ns.report, result, bench.recorded, bench.rad_per_count, ' '.join([PROG, *argv]))
     _report(result, ns)
     if not passed:
         print(f"{PROG}: phase {result[-1]['phase']} failed: {result[-1]['reason']}", file=sys.stderr, flush=True)

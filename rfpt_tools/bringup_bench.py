@@ -81,10 +81,12 @@ class SimBench:
         self.counts = self.plant.encoder_counts()
         self.last_pwm = 0.0
         self.tick_hook = tick_hook
+        self.recorded: list = []   # every phase's Recording, in order
 
     def run(self, name: str, driver, limits: PhaseLimits) -> Recording:
         """Drive ``driver`` under ``limits`` until it is done or stopped; the bench ends at PWM 0."""
         rec = Recording(name, self.dt_s)
+        self.recorded.append(rec)
         guard = PhaseGuard(limits, self.counts, self.rad_per_count, self.dt_s)
         plant, pwm = self.plant, 0.0
         try:
@@ -134,6 +136,7 @@ class SerialBench:
         self.last_pwm = 0.0
         self.on_event = on_event
         self.link_info: dict = {}
+        self.recorded: list = []   # every phase's Recording, in order
 
     def _values(self, limits: Optional[PhaseLimits]) -> dict:
         """The session's parameters: the phase's bounds as the board's trip limits."""
@@ -168,6 +171,7 @@ class SerialBench:
         from rfpt_bridge import protocol
 
         rec = Recording(name, self.dt_s)
+        self.recorded.append(rec)
         state = {'guard': None}
         finished = threading.Event()
 

@@ -141,3 +141,16 @@ def test_the_whole_command_through_the_emulated_board(tmp_path, capsys):
     assert bench_s < 180.0, bench_s
     values = load_ros_params_yaml(str(out), ['sim'])
     assert abs(values['inertia_kg_m2'] / 0.0225 - 1.0) < 0.1, values
+
+
+def test_the_report_has_a_figure_of_each_phase(tmp_path, capsys):
+    report = tmp_path / 'bringup.md'
+    assert bringup.main(['--quiet', '--twins', '0', '--report', str(report)]) == 0
+    text = report.read_text()
+    for name in ('wiring', 'breakaway', 'friction'):
+        png = tmp_path / f'bringup_{name}.png'
+        assert png.is_file() and png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+        assert f'](bringup_{name}.png)' in text
+    assert 'regenerate with `rfpt-bringup --quiet --twins 0 --report' in text and 'backlash_rad' in text
+    capsys.readouterr()
+    assert bringup.main(['--quiet', '--report', str(report)]) == 2 and 'exists' in capsys.readouterr().err
