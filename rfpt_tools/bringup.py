@@ -176,6 +176,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--out', metavar='FILE.yaml', help="write the fitted plant as a 'sim:' parameter file")
     ap.add_argument('--overwrite', action='store_true', help='replace an existing --out or --report file')
     ap.add_argument('--report', metavar='FILE.md', help='write a Markdown report with a figure of each phase')
+    ap.add_argument('--record', metavar='FILE.mcap', help="record every phase's joint states (MCAP)")
     ap.add_argument('--engine', choices=('native', 'python'), default='native', help='plant of the sim and the fit')
     ap.add_argument('--twins', type=int, default=None, metavar='N',
                     help='simulated twins of the fitted plant that widen the intervals (default 3; 0: the '
@@ -282,7 +283,7 @@ def main(args=None) -> int:
         if ns.twins is not None and not 0 <= ns.twins <= 20:
             raise ParamError('twins', f'--twins: 0 to 20, got {ns.twins}')
         plant = _bench_plant(ns)
-        for opt, path in (('out', ns.out), ('report', ns.report)):
+        for opt, path in (('out', ns.out), ('report', ns.report), ('record', ns.record)):
             problem = output_path_problem(path, ns.overwrite) if path else ''
             if problem:
                 raise ParamError(opt, problem)
@@ -300,6 +301,15 @@ def main(args=None) -> int:
     passed = all(r['passed'] for r in result)
     if passed and ns.out:
         _write_out(ns.out, result, ns.plant)
+    if ns.record:
+        from rfpt_tools.bringup_report import write_recording
+
+        from rfpt_record.mcap_writer import RecordingError
+
+        try:
+            write_recording(ns.record, bench.recorded, bench.rad_per_count, bench.q0_rad, ns.overwrite)
+        except RecordingError as exc:
+            return error_exit(PROG, exc, 1)
     if ns.report:
         from rfpt_tools.bringup_report import write_report
 

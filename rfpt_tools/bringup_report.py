@@ -73,3 +73,38 @@ def write_report(path: str, result: Sequence[Mapping], recordings: Sequence, rad
     with open(path, 'w', encoding='utf-8') as fh:
         fh.write('\n'.join(lines) + '\n')
     return [path] + written
+
+
+def write_recording(path: str, recordings: Sequence, rad_per_count: float, q0_rad: float,
+                    overwrite: bool = False) -> int:
+    """Record the bring-up as an MCAP file (the project's recorder, :class:`rfpt_record.mcap_writer.McapRecorder`).
+
+    ``/joint_states`` once per sample of every driven phase, one after the other on one time line
+    (bench time, ``ROS_TIME``): position :math:`q_k = q_0 + n_k 2\\pi/N_{cpr}` [rad], effort the PWM
+    applied during the interval that ended at the sample (the columns ``rfpt-fit-plant`` reads). A
+    metadata record ``rfpt_bringup`` names each phase's span of samples. Returns the messages written.
+
+    Raises
+    ------
+    rfpt_record.mcap_writer.RecordingError
+        The file cannot be written (it exists without ``overwrite``, no space, ...).
+    """
+    from rfpt_common.facts import JOINT_NAME
+    from rfpt_record.mcap_format import LOG_TIME_CLOCK_ROS
+    from rfpt_record.mcap_writer import McapRecorder
+
+    n_msgs, spans = 0, {}
+    with McapRecorder(path, overwrite=overwrite, fsync=False, log_time_clock=LOG_TIME_CLOCK_ROS) as rec:
+        rec.add_channel('/joint_states', 'sensor_msgs/msg/JointState')
+        for phase in recordings:
+            dt_ns = int(round(phase.dt_s * 1e9))
+            first = n_msgs
+            for counts, pwm in zip(phase.counts, phase.applied_pwm):
+                n_msgs += 1
+                t_ns = n_msgs * dt_ns
+                rec.write('/joint_states', t_ns, t_ns, {
+                    'stamp_ns': t_ns, 'frame_id': '', 'name': [JOINT_NAME],
+                    'position': [q0_rad + counts * rad_per_count], 'velocity': [], 'effort': [float(pwm)]})
+            spans[phase.name] = f'{first + 1}-{n_msgs}'
+        rec.add_metadata('rfpt_bringup', {f'samples_{name}': span for name, span in spans.items()})
+    return n_msgs

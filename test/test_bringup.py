@@ -143,14 +143,22 @@ def test_the_whole_command_through_the_emulated_board(tmp_path, capsys):
     assert abs(values['inertia_kg_m2'] / 0.0225 - 1.0) < 0.1, values
 
 
-def test_the_report_has_a_figure_of_each_phase(tmp_path, capsys):
-    report = tmp_path / 'bringup.md'
-    assert bringup.main(['--quiet', '--twins', '0', '--report', str(report)]) == 0
+def test_the_report_has_a_figure_of_each_phase_and_the_recording_reads_back(tmp_path, capsys):
+    from rosbags.highlevel import AnyReader
+
+    from rfpt_tools.fit_plant import load_bag
+
+    report, mcap = tmp_path / 'bringup.md', tmp_path / 'bringup.mcap'
+    assert bringup.main(['--quiet', '--twins', '0', '--report', str(report), '--record', str(mcap)]) == 0
     text = report.read_text()
     for name in ('wiring', 'breakaway', 'friction'):
         png = tmp_path / f'bringup_{name}.png'
         assert png.is_file() and png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
         assert f'](bringup_{name}.png)' in text
     assert 'regenerate with `rfpt-bringup --quiet --twins 0 --report' in text and 'backlash_rad' in text
+    with AnyReader([mcap]) as reader:   # an independent reader
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    run = load_bag(str(mcap))          # the columns rfpt-fit-plant reads
+    assert counts['/joint_states'] == run.t_s.size > 20000 and 0.0 < run.applied_pwm.max() <= 230.0
     capsys.readouterr()
     assert bringup.main(['--quiet', '--report', str(report)]) == 2 and 'exists' in capsys.readouterr().err
