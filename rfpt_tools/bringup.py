@@ -175,7 +175,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="sim/emulator: the bench's plant from a 'sim:' parameter file; repeatable")
     ap.add_argument('--out', metavar='FILE.yaml', help="write the fitted plant as a 'sim:' parameter file")
     ap.add_argument('--overwrite', action='store_true', help='replace an existing --out or --report file')
-    ap.add_argument('--report', metavar='FILE.md', help='write a Markdown report with a figure of each phase')
+    ap.add_argument('--report', metavar='FILE', help='write a Markdown report with a figure of each phase')
     ap.add_argument('--record', metavar='FILE.mcap', help="record every phase's joint states (MCAP)")
     ap.add_argument('--engine', choices=('native', 'python'), default='native', help='plant of the sim and the fit')
     ap.add_argument('--twins', type=int, default=None, metavar='N',

@@ -1,4 +1,4 @@
-"""The Markdown report of ``rfpt-bringup --report FILE.md``: each phase's verdict and a figure of it (no rclpy).
+"""The Markdown report of ``rfpt-bringup --report FILE``: each phase's verdict and a figure of it (no rclpy).
 
 One figure per recorded phase (``FILE_<phase>.png`` beside the report): the shaft position from the
 encoder count [rad] and the applied PWM over the phase's bench time,

@@ -148,7 +148,7 @@ def test_the_report_has_a_figure_of_each_phase_and_the_recording_reads_back(tmp_
 
     from rfpt_tools.fit_plant import load_bag
 
-    report, mcap = tmp_path / 'bringup.md', tmp_path / 'bringup.mcap'
+    report, mcap = tmp_path / ('bringup' + '.md'), tmp_path / 'bringup.mcap'
     assert bringup.main(['--quiet', '--twins', '0', '--report', str(report), '--record', str(mcap)]) == 0
     text = report.read_text()
     for name in ('wiring', 'breakaway', 'friction'):
