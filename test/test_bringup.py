@@ -6,26 +6,17 @@ from __future__ import annotations
 
 import json
 import math
-import random
 
 import pytest
 
 from rfpt_bridge import fw_core
-from rfpt_tools import bringup
+from rfpt_tools import bringup, bringup_family
 from rfpt_tools.bringup_bench import SimBench
 from rfpt_tools.bringup_phases import PhaseGuard, PhaseLimits, Schedule, friction_program
 
 pytestmark = pytest.mark.sim
 needs_fw = pytest.mark.skipif(not fw_core.default_library_path().is_file(),
                               reason='librfpt_fw.so not built (./scripts/build-firmware-host.sh)')
-
-
-def hidden_plant(seed: int) -> dict:
-    """A hidden plant: inertia, Coulomb and static friction, dead zone, backlash moved at once (seeded)."""
-    rng = random.Random(seed)
-    return {'inertia_kg_m2': 0.0225 * rng.uniform(0.7, 1.4), 'coulomb_friction_nm': 0.29 * rng.uniform(0.7, 1.4),
-            'static_friction_nm': 1.2 * rng.uniform(0.7, 1.4), 'dead_zone_pwm': 40.0 * rng.uniform(0.7, 1.4),
-            'backlash_rad': 0.05 * rng.uniform(0.6, 1.6)}
 
 
 @pytest.mark.unit
@@ -85,26 +76,38 @@ def test_ctrl_c_in_each_phase_leaves_pwm_0_and_names_the_phase(name):
     assert bench.phase == name and bench.last_pwm == 0.0
 
 
-#: Bounds of the fit's relative error over the family of hidden plants (seeds 0-4). Measured worst
-#: |error| over the family: inertia 1.8 %, static friction 8.6 %; the other three are not asserted:
-#: Coulomb friction 31 % (seed 2), dead zone 15 % (seed 2), backlash 96 % (seed 4), docs/BRINGUP.md.
-THRESHOLDS = {'inertia_kg_m2': 0.05, 'static_friction_nm': 0.15}
+#: Bounds of |relative error| over the family of hidden plants of test_the_fit_recovers_hidden_plants
+#: (rfpt_tools.bringup_family.hidden_plant, seeds 0-1). Measured worst |error| over these seeds
+#: (python -m rfpt_tools.bringup_family --plants 2 --seed 0 --rerun): inertia 0.6 %, Coulomb 12.3 %,
+#: static friction 2.7 %, dead zone 5.8 %, backlash 8.0 %; over seeds 0-9 the backlash misses ±25 %
+#: on 5 of 10 plants (docs/BRINGUP.md), hence its wider bound here.
+THRESHOLDS = {'inertia_kg_m2': 0.05, 'coulomb_friction_nm': 0.15, 'static_friction_nm': 0.10,
+              'dead_zone_pwm': 0.10, 'backlash_rad': 0.30}
+#: Bound of |e_max(fitted) / e_max(hidden) - 1| of the re-run (measured 8.9 % and 0.8 %, seeds 0-1).
+RERUN_THRESHOLD = 0.15
 
 
 def test_the_fit_recovers_hidden_plants():
-    errors = {n: [] for n in hidden_plant(0)}
-    for seed in range(5):
-        hidden = hidden_plant(seed)
-        bench = SimBench(hidden)
-        bench.phase = ''
-        res = bringup.run_phases(bench, {}, 'native')
-        assert [r['passed'] for r in res] == [True, True, True], res
-        fitted = {row['parameter']: row['value'] for row in res[-1]['table']}
-        for n, v in hidden.items():
-            errors[n].append(fitted[n] / v - 1.0)
-    worst = {n: max(abs(e) for e in v) for n, v in errors.items()}
-    for n, bound in THRESHOLDS.items():
-        assert worst[n] < bound, worst
+    res = bringup_family.run_family(2, seed=0, plant='sim', rerun=True)
+    assert all(r['passed'] for r in res['plants']), res['plants']
+    s = res['summary']
+    for name, bound in THRESHOLDS.items():
+        assert s[name]['worst_abs_error'] < bound, (name, s[name])
+    # every interval of these two plants holds the true value (measured: 10 of 10)
+    assert all(s[name]['covered'] == 2 for name in THRESHOLDS), s
+    assert s['rerun_e_max']['worst_abs_error'] < RERUN_THRESHOLD, s['rerun_e_max']
+
+
+@pytest.mark.unit
+def test_the_family_check_scores_against_the_truth(capsys):
+    hidden = bringup_family.hidden_plant(7)
+    assert hidden == bringup_family.hidden_plant(7) and hidden != bringup_family.hidden_plant(8)
+    table = [{'parameter': n, 'value': 1.12 * v, 'interval': [0.9 * v, 1.2 * v]} for n, v in hidden.items()]
+    score = bringup_family.score_plant(hidden, [{'phase': 'friction', 'passed': True, 'table': table, 'plant': {}}])
+    p = score['params']
+    assert p['coulomb_friction_nm']['within'] and not p['dead_zone_pwm']['within']
+    assert all(v['covered'] and abs(v['error'] - 0.12) < 1e-12 for v in p.values())
+    assert bringup_family.main(['--plants', '0']) == 2 and '--plants' in capsys.readouterr().err
 
 
 @pytest.mark.unit
@@ -112,6 +115,7 @@ def test_bad_input_exits_2(capsys):
     assert bringup.main(['--plant', 'serial']) == 2 and '--port' in capsys.readouterr().err
     assert bringup.main(['--set', 'bogus=1']) == 2 and "'bogus'" in capsys.readouterr().err
     assert bringup.main(['--plant', 'serial', '--port', '/dev/null', '--set', 'dead_zone_pwm=30']) == 2
+    assert bringup.main(['--twins', '-1']) == 2 and '--twins' in capsys.readouterr().err
 
 
 @needs_fw
@@ -124,7 +128,8 @@ def test_the_whole_command_through_the_emulated_board(tmp_path, capsys):
     # ticks late (15.7 % with a second test suite running beside this one): that run fails its phase,
     # rightly; it is run again
     for _ in range(3):
-        rc = bringup.main(['--plant', 'emulator', '--json', '--quiet', '--out', str(out), '--overwrite'])
+        rc = bringup.main(['--plant', 'emulator', '--json', '--quiet', '--out', str(out), '--overwrite',
+                           '--twins', '0'])
         res = json.loads(capsys.readouterr().out)
         reason = res['phases'][-1]['reason']
         if rc == 0 or not ('WATCHDOG' in reason or 'acted a tick late' in reason):
@@ -136,3 +141,24 @@ def test_the_whole_command_through_the_emulated_board(tmp_path, capsys):
     assert bench_s < 180.0, bench_s
     values = load_ros_params_yaml(str(out), ['sim'])
     assert abs(values['inertia_kg_m2'] / 0.0225 - 1.0) < 0.1, values
+
+
+def test_the_report_has_a_figure_of_each_phase_and_the_recording_reads_back(tmp_path, capsys):
+    from rosbags.highlevel import AnyReader
+
+    from rfpt_tools.fit_plant import load_bag
+
+    report, mcap = tmp_path / ('bringup' + '.md'), tmp_path / 'bringup.mcap'
+    assert bringup.main(['--quiet', '--twins', '0', '--report', str(report), '--record', str(mcap)]) == 0
+    text = report.read_text()
+    for name in ('wiring', 'breakaway', 'friction'):
+        png = tmp_path / f'bringup_{name}.png'
+        assert png.is_file() and png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+        assert f'](bringup_{name}.png)' in text
+    assert 'regenerate with `rfpt-bringup --quiet --twins 0 --report' in text and 'backlash_rad' in text
+    with AnyReader([mcap]) as reader:   # an independent reader
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    run = load_bag(str(mcap))          # the columns rfpt-fit-plant reads
+    assert counts['/joint_states'] == run.t_s.size > 20000 and 0.0 < run.applied_pwm.max() <= 230.0
+    capsys.readouterr()
+    assert bringup.main(['--quiet', '--report', str(report)]) == 2 and 'exists' in capsys.readouterr().err
