@@ -331,9 +331,19 @@ def parallel_map(fn, jobs: list, processes: int | None = None, on_done=None) -> 
             if on_done is not None:
                 on_done(len(out), len(jobs))
         return out
+    import contextlib
     import multiprocessing as mp
+    import signal
 
-    with mp.get_context('fork').Pool(procs, initializer=ignore_sigint) as pool:
+    with contextlib.ExitStack() as stack:
+        # Ctrl-C held off while the pool forks and until its exit (terminate) is registered: a
+        # KeyboardInterrupt inside Pool() left workers waiting for tasks, and the interpreter's exit
+        # joined them for ever (seen once on a loaded host)
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            pool = stack.enter_context(mp.get_context('fork').Pool(procs, initializer=ignore_sigint))
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
         if on_done is None:
             return pool.map(fn, jobs)
         out = []

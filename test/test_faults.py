@@ -4,6 +4,7 @@ The hostile side is written with plain rclpy (not the project's node classes), f
 (rosbags, mcap_ros2) and byte-level corruption. Each test is one item of issue 12's "Why" list.
 """
 import os
+import pathlib
 import signal
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import stop_process  # noqa: E402
+from helpers import stop_process, wait_for  # noqa: E402
 
 from rfpt_controller.controller import RfptController
 from rfpt_common.stampguard import ACCEPT, DUPLICATE, JUMP, REORDERED, RESYNC, StampGuard
@@ -722,7 +723,17 @@ def test_ctrl_c_on_a_tool_is_one_line_and_exit_130(tmp_path):
     p = subprocess.Popen([_tool('sweep'), '--grid', 'steps=1,2,3', '--grid', 'lambda_per_s=10,15', '--seconds', '600',
                           '--engine', 'python', '--out', str(tmp_path / 'sweep')],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(3.0)
+    # Ctrl-C once the worker pool is up (its workers are the tool's children), not after a fixed
+    # sleep: a loaded host may still be importing then
+    children = pathlib.Path(f'/proc/{p.pid}/task/{p.pid}/children')
+
+    def pool_up() -> bool:
+        try:
+            return len(children.read_text().split()) >= 2
+        except OSError:
+            return p.poll() is not None
+    wait_for(pool_up, 60, 'the worker pool')
+    time.sleep(0.5)
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=30)
     assert p.returncode == 130 and 'Traceback' not in out and 'rfpt-sweep: interrupted' in out, out
