@@ -118,17 +118,25 @@ class CpuDmaLatency:
 def yield_cpu_to_the_loop() -> str:
     """Put this process at the lowest CPU priority, so that on a busy host it never takes a CPU from the loop.
 
-    ``SCHED_IDLE`` (Linux: runs only on a CPU nothing else wants), else ``nice`` 19. Call it before any
-    thread starts: threads started later inherit it (DDS's, the Foxglove server's). Returns what was
-    set (``'SCHED_IDLE'``, ``'nice 19'``) or ``''`` when neither could be.
+    ``SCHED_IDLE`` (Linux: runs only on a CPU nothing else wants), else ``nice`` 19, for every thread
+    the process has (``/proc/self/task``; threads started later inherit it from the one that starts
+    them). Call it once the process is up: its start-up at SCHED_IDLE beside a CPU-bound job took
+    longer than 30 s. Returns what was set (``'SCHED_IDLE'``, ``'nice 19'``) or ``''`` when neither
+    could be.
     """
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    try:
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
         return 'SCHED_IDLE'
     except (AttributeError, OSError):
         pass
     try:
-        os.nice(19 - os.nice(0))
+        for tid in tids:
+            os.setpriority(os.PRIO_PROCESS, tid, 19)
         return 'nice 19'
     except OSError:
         return ''

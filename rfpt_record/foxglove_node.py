@@ -278,13 +278,14 @@ def main(args=None) -> int:
             raise ValueError(f'--max-queue must be at least 1, got {ns.max_queue}')
     except ValueError as exc:
         return error_exit('rfpt-foxglove', exc)
-    # before any thread starts (DDS's, the server's inherit it): a busy host gives the loop the CPU first
-    yield_cpu_to_the_loop()
     bench_args = bench_ros_args(namespace)
     rclpy.init(args=['rfpt-foxglove'] + argv + (['--ros-args'] + bench_args if bench_args else []))
     node = None
     try:
         node = FoxgloveNode(host, port, ns.max_queue)
+        # up and serving: from now on a busy host gives the loop the CPU first (every thread: DDS's,
+        # the server's, the receive thread; client threads inherit it)
+        yield_cpu_to_the_loop()
         print(start_line(host, node.port, namespace, len(BENCH_TOPICS)), flush=True)
         executor = SingleThreadedExecutor()
         executor.add_node(node)

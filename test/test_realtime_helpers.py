@@ -57,3 +57,30 @@ def test_the_kernel_applies_the_request_while_it_is_held():
         assert _device_value() == 0
     # released: the target is whatever the other requests on the machine make it (none: the default)
     assert not req.held
+
+
+def test_yielding_the_cpu_lowers_every_thread_already_running_and_those_started_later():
+    """``yield_cpu_to_the_loop`` after start-up: the threads that exist (DDS's, the server's) and
+    the ones they start later all run at SCHED_IDLE (in a child process: pytest keeps its priority)."""
+    import subprocess
+    import sys
+    code = '''
+import os, threading, time
+from rfpt_common.realtime import yield_cpu_to_the_loop
+ready, go = threading.Event(), threading.Event()
+later = {}
+def worker():
+    ready.set(); go.wait()
+    t = threading.Thread(target=lambda: later.setdefault('tid', threading.get_native_id()) and time.sleep(0.2))
+    t.start(); time.sleep(0.1)
+    later['policy'] = os.sched_getscheduler(later['tid'])
+    t.join()
+t = threading.Thread(target=worker); t.start(); ready.wait()
+print(yield_cpu_to_the_loop())
+print(sorted({os.sched_getscheduler(int(tid)) for tid in os.listdir('/proc/self/task')}))
+go.set(); t.join()
+print(later['policy'])
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60, check=True).stdout.split('\n')
+    assert out[0] == 'SCHED_IDLE', out
+    assert out[1] == str([os.SCHED_IDLE]) and out[2] == str(os.SCHED_IDLE), out
