@@ -38,10 +38,6 @@ from rfpt_tools.intruders import EventWatch, intruder_exit, name_clashes
 from rfpt_tools.run_bench import (DEFAULT_DOMAIN_ID, Bench, RunOptions, child_error_line, plant_side,  # noqa: F401
                                   ros_environment)
 
-#: The collector sleeps this long whenever its queue is empty (RECORD_QOS's depth 1000 holds a
-#: second of samples at 1 kHz).
-COLLECT_BATCH_S = 0.005
-
 
 class InternalsCollector:
     """Collects (stamp, e, command) from ``rfpt/internals`` over DDS in a thread of this process.
@@ -84,16 +80,10 @@ class InternalsCollector:
         stamp_at = struct.Struct('<iI').unpack_from
         f64_at = struct.Struct('<d').unpack_from
         size = off = off_u = None  # fast path: fixed layout while the labels do not change
-        wait_s = 0.05
         while not self._stop.is_set():
-            data = take(wait_s)
+            data = take(0.05)
             if data is None:
-                # queue emptied: wake once per COLLECT_BATCH_S, not once per sample (a third process
-                # woken 1000 times a second slows the lockstep loop on a 2-core host)
-                wait_s = 0.05
-                time.sleep(COLLECT_BATCH_S)
                 continue
-            wait_s = 0.0
             if len(data) != size:
                 msg = decode_joint_state(data)
                 names = list(msg.name)
