@@ -299,7 +299,10 @@ def _score(bench: Bench, collector, supervisor_events: list, ended_early: bool =
     # lockstep stamps are sim time from 0; realtime stamps are wall clock from the first tick
     t = (stamps - (0 if opts.mode == 'lockstep' else stamps[0])) * 1e-9
     window = cfg.scoring_window()
-    if ended_early and not np.any((t >= window[0] - 1e-9) & (t < window[1] - 1e-9)):
+    if not np.any((t >= window[0] - 1e-9) & (t < window[1] - 1e-9)):
+        if not ended_early:
+            print(f'rfpt-run: warning: no controller sample inside the scoring window {window[0]:g}:{window[1]:g} s '
+                  f'(the last one received at {t[-1]:.3f} s): no indices', file=sys.stderr)
         out = {'e_max': None, 'mu_e': None, 'sigma_e': None, 'samples': 0}   # stopped before the window
     else:
         out = tracking_indices(t, errors, window)

@@ -229,3 +229,23 @@ def test_rfpt_run_names_a_board_fault_and_exits_3(capsys):
     assert _stop_code(res) == EXIT_BOARD_FAULT
     assert capsys.readouterr().err == f'rfpt-run: error: {message}\n'
     assert _stop_code(dict(res, board_fault=None)) == 0 and capsys.readouterr().err == ''
+
+
+def test_a_run_whose_samples_end_before_the_window_is_not_scored_and_says_so(capsys):
+    """Realtime internals that stop before the scoring window (a starved controller, no board trip):
+    rfpt-run reports the run unscored with a warning naming the last sample, instead of a traceback."""
+    from types import SimpleNamespace
+
+    from rfpt_sim.experiment import ExperimentConfig
+    from rfpt_tools.run import RunOptions, _score
+
+    cfg = ExperimentConfig(seconds=1.5)
+    bench = SimpleNamespace(cfg=cfg, opts=RunOptions(mode='realtime', plant='emulator'), n=1500,
+                            env={'ROS_DOMAIN_ID': '7'})
+    stamps = [10 ** 18 + k * 1_000_000 for k in range(800)]            # 0.0-0.8 s; the window is 0.94-1.5 s
+    collector = SimpleNamespace(stamps=stamps, errors=[1e-3] * 800, commands=[0.0] * 800,
+                                last_value=lambda _label: None)
+    out = _score(bench, collector, [])
+    assert (out['e_max'], out['samples']) == (None, 0)
+    err = capsys.readouterr().err
+    assert 'no controller sample inside the scoring window 0.9375:1.5 s (the last one received at 0.799 s)' in err
