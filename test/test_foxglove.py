@@ -252,11 +252,11 @@ def test_garbage_and_a_vanishing_client_leave_the_lockstep_run_unchanged():
         seen['before_vanishing'] = len(vanishing.messages)
         vanishing.ws.transport.abort()   # no close handshake: gone mid-stream
         await asyncio.sleep(0.5)
-        await rude.ws.send(os.urandom(1 << 16))
         try:
+            await rude.ws.send(os.urandom(1 << 16))
             await rude.until(lambda: False, 1.0, 'nothing')
-        except AssertionError:
-            pass
+        except (AssertionError, websockets.exceptions.ConnectionClosed):
+            pass   # the server may close a client that sends garbage; the bench must not notice
         seen['rude_texts'] = rude.texts
         rude.ws.transport.abort()
 
