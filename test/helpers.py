@@ -221,3 +221,14 @@ class LinkRig:
         self.link.stop(disarm=True)
         self.emu.stop()
         self.emu.fw.close()
+
+
+def apply_vector_event(ctrls, kind: str, arg) -> None:
+    """One event of a shared controller vector case (``set``, ``enable`` or ``reset``) on each of ``ctrls``."""
+    for c in ctrls:
+        if kind == 'set':
+            c.set_params(arg)
+        elif kind == 'enable':
+            c.enabled = arg
+        else:
+            c.reset()

@@ -15,6 +15,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from helpers import apply_vector_event
 from rfpt_controller.native import NativeRfptController
 from rfpt_tools import native_vectors
 
@@ -36,15 +37,6 @@ def records(tmp_path_factory):
     return out
 
 
-def _apply(ctrl: NativeRfptController, kind: str, arg) -> None:
-    if kind == 'set':
-        ctrl.set_params(arg)
-    elif kind == 'enable':
-        ctrl.enabled = arg
-    else:
-        ctrl.reset()
-
-
 def test_the_host_records_are_the_bindings_steps(records):
     data = np.fromfile(records, dtype='<f8')
     at = 0
@@ -58,7 +50,7 @@ def test_the_host_records_are_the_bindings_steps(records):
         at += width * case['steps']
         for k, row in enumerate(zip(*cols)):
             if k in events:
-                _apply(ctrl, *events[k])
+                apply_vector_event((ctrl,), *events[k])
             cmd = ctrl.step(*row)
             want = [cmd, *ctrl._v, *ctrl.internal_values()]
             assert np.array_equal(np.asarray(want), got[k], equal_nan=True), f"{case['name']} step {k}"

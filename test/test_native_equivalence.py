@@ -16,6 +16,7 @@ import sys
 
 import pytest
 
+from helpers import apply_vector_event
 from rfpt_common.paramspec import ParamError
 from rfpt_controller.controller import RfptController
 from rfpt_controller.native import NativeRfptController, make_controller
@@ -64,16 +65,6 @@ def test_generated_headers_are_current():
     assert native_headers.main(['--check']) == 0, 'run python -m rfpt_tools.native_headers --write'
 
 
-def _apply_event(ctrls, kind: str, arg) -> None:
-    for c in ctrls:
-        if kind == 'set':
-            c.set_params(arg)
-        elif kind == 'enable':
-            c.enabled = arg
-        else:
-            c.reset()
-
-
 @pytest.mark.parametrize('case', VECTORS['controller'], ids=lambda c: c['name'])
 def test_controller_vectors(case):
     ref, nat = RfptController(case['controller']), NativeRfptController(case['controller'])
@@ -85,7 +76,7 @@ def test_controller_vectors(case):
         if k in events:
             if events[k][0] == 'reset':
                 kinds_before_reset += [e.kind for e in ref.supervisor.events]
-            _apply_event((ref, nat), *events[k])
+            apply_vector_event((ref, nat), *events[k])
         a, b = ref.step(*row), nat.step(*row)
         tally.compare(k, 'command', a, b)
         for name in CTRL_EXACT:
